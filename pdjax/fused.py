@@ -1,0 +1,41 @@
+"""The fused force kernel for grid-stencil bonds.
+
+Each unique bond is evaluated once, at its first node ``p``, and its force is applied to
+both nodes by shifting (no gathers, no scatters)::
+
+    t_b(p) = 2 J/(eps^3 pi) h^4 Vbar_b * sqrt(r_b) g'(sqrt(r_b) S_b(p)) / (r_b V)
+    f(p)  += t_b(p) e_b,    f(p + d_b) -= t_b(p) e_b.
+
+``g'`` comes from ``jax.grad`` of the scalar ``Material.g``, so a new potential gets this
+path without a hand-written force.  The result equals ``energy.internal_force``
+(``-grad PD / V``) to round-off; ``tests/test_fused.py`` pins it.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
+    """``d(weight g(sqrt(r) S))/dS / r``: the bond force magnitude per unit node volume
+    times the node volume."""
+    dg = jnp.vectorize(jax.grad(material.g))(sqrt_r * S)
+    return weight * sqrt_r * inv_r * dg
+
+
+def fused_force(u, bonds, material, alive=None):
+    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout."""
+    alive = bonds.valid if alive is None else alive
+    views = bonds.neighbour_views(u)
+    fx = jnp.zeros_like(u[0])
+    fy = jnp.zeros_like(u[1])
+    scale = 1.0 / bonds.node_volume
+    for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.units, bonds.inverse, bonds.roots,
+                                                     bonds.weights)):
+        S = ((v[0] - u[0]) * ex + (v[1] - u[1]) * ey) * ir
+        t = jnp.where(alive[b], bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
+        net = t - bonds.shift_back(t, b)
+        fx = fx + ex * net
+        fy = fy + ey * net
+    return jnp.stack([fx, fy])

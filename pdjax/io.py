@@ -1,0 +1,116 @@
+"""Results files: one HDF5 file per run, written frame by frame so nothing saved is lost.
+
+Layout (also in the README)::
+
+    /                    attributes: horizon, m, h, dt, t_end, save_every, rho, E, Gc, c,
+                         beta, influence, failure, k, preset, precision, layout, kernel,
+                         f0, ramp_time, notch_length, n_nodes, n_bonds, pdjax_version,
+                         status ("running", "complete" or the error that stopped the run)
+    /mesh/positions      (N, 2) float64, m
+    /mesh/volumes        (N,)   float64, m^2
+    /series/<name>       (F,)   one value per save: t (s), step, crack_tip (m),
+                         kinetic_energy, strain_energy, fracture_energy, external_work,
+                         energy_residual (J/m), failed_bonds, softened_nodes
+    /snapshots/t         (S,)   s
+    /snapshots/u         (S, N, 2) m
+    /snapshots/v         (S, N, 2) m/s
+    /snapshots/softening (S, N) bool
+
+Energies are per metre of thickness (plane strain).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+
+SERIES = ("t", "step", "crack_tip", "kinetic_energy", "strain_energy", "fracture_energy",
+          "external_work", "energy_residual", "failed_bonds", "softened_nodes")
+SNAPSHOTS = ("u", "v", "softening")
+
+
+@dataclass
+class Result:
+    """A run in memory: ``attrs`` (dict), ``positions``, ``volumes``, ``series`` and
+    ``snapshots`` (dicts of numpy arrays, as in the file)."""
+
+    attrs: dict
+    positions: np.ndarray
+    volumes: np.ndarray
+    series: dict = field(default_factory=dict)
+    snapshots: dict = field(default_factory=dict)
+
+    def snapshot_at(self, t: float) -> int:
+        """Index of the snapshot closest to time ``t`` (s)."""
+        return int(np.argmin(np.abs(np.asarray(self.snapshots["t"]) - t)))
+
+
+def _attr(value):
+    if isinstance(value, (tuple, list)):
+        return np.asarray(value)
+    if isinstance(value, bool) or isinstance(value, (int, float, str, np.generic)):
+        return value
+    return str(value)
+
+
+def check_writable(path) -> None:
+    """Raise before any compile if ``path`` cannot be created."""
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(folder):
+        raise ValueError(f"cannot write {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise ValueError(f"cannot write {path}: permission denied")
+
+
+class ResultsWriter:
+    """Appends frames to a results file as they are computed (resizable datasets)."""
+
+    def __init__(self, path, attrs: dict, positions, volumes):
+        self.file = h5py.File(path, "w")
+        for k, v in attrs.items():
+            self.file.attrs[k] = _attr(v)
+        self.file.attrs["status"] = "running"
+        mesh = self.file.create_group("mesh")
+        mesh["positions"] = np.asarray(positions, np.float64)
+        mesh["volumes"] = np.asarray(volumes, np.float64)
+        self.series = self.file.create_group("series")
+        self.snaps = self.file.create_group("snapshots")
+        self.n = len(positions)
+
+    def _append(self, group, name, value, shape_tail=(), dtype=None):
+        value = np.asarray(value, dtype)
+        if name not in group:
+            group.create_dataset(name, shape=(0,) + shape_tail, maxshape=(None,) + shape_tail,
+                                 dtype=value.dtype, chunks=(1,) + shape_tail if shape_tail else True,
+                                 compression="gzip" if shape_tail else None, compression_opts=1 if shape_tail else None)
+        ds = group[name]
+        ds.resize(ds.shape[0] + 1, axis=0)
+        ds[-1] = value
+
+    def append(self, row: dict, snapshot: dict | None = None) -> None:
+        for name in SERIES:
+            self._append(self.series, name, row[name])
+        if snapshot is not None:
+            self._append(self.snaps, "t", row["t"])
+            self._append(self.snaps, "u", snapshot["u"], (self.n, 2), np.float64)
+            self._append(self.snaps, "v", snapshot["v"], (self.n, 2), np.float64)
+            self._append(self.snaps, "softening", snapshot["softening"], (self.n,), bool)
+        self.file.flush()
+
+    def close(self, status: str = "complete") -> None:
+        if self.file.id.valid:
+            self.file.attrs["status"] = status
+            self.file.close()
+
+
+def read_results(path) -> Result:
+    """Read a results file written by ``simulate``."""
+    with h5py.File(path, "r") as f:
+        attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+        res = Result(attrs, f["mesh/positions"][...], f["mesh/volumes"][...])
+        res.series = {k: f["series"][k][...] for k in f["series"]}
+        res.snapshots = {k: f["snapshots"][k][...] for k in f["snapshots"]}
+    return res

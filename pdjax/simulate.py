@@ -1,0 +1,169 @@
+"""The run driver: validates, compiles once, steps in blocks, saves frames, guards blow-ups.
+
+The jitted unit is one save interval: ``save_every / dt`` steps in a ``lax.scan`` followed
+by the reduced frame (``stepper.rollout`` with ``n_outer = 1``).  The host loop around it
+shows progress, streams frames to the HDF5 file and checks each frame for NaN/Inf and for
+energy blow-up.  When a frame is not finite the block is replayed step by step from its
+start to name the first bad step; everything saved before it stays in the file.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import diagnostics
+from .io import Result, ResultsWriter, SERIES, check_writable
+from .stability import critical_time_step
+from .stepper import initial_state, rollout, step
+
+#: A run stops when ``K + PD + fracture`` exceeds this multiple of the energy put in.
+ENERGY_BLOWUP_FACTOR = 2.0
+
+
+class SimulationError(RuntimeError):
+    """A run stopped: non-finite state or energy blow-up."""
+
+
+@eqx.filter_jit
+def _advance(model, state, dt, n_steps: int, snapshot: bool):
+    frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, snapshot)
+    state, frames = rollout(model, state, dt, n_steps, 1, frame)
+    return state, jax.tree_util.tree_map(lambda x: x[0], frames)
+
+
+@eqx.filter_jit
+def _finite_steps(model, state, dt, n_steps: int):
+    def body(s, _):
+        s = step(model, s, dt)
+        return s, jnp.all(jnp.isfinite(s.u)) & jnp.all(jnp.isfinite(s.v))
+    return jax.lax.scan(body, state, None, length=n_steps)[1]
+
+
+def _positive(name, value):
+    if not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
+
+
+def resolve_time_step(scene, dt, safety: float = 0.5) -> float:
+    """A validated ``dt`` (s): ``"auto"`` gives ``safety`` times the guaranteed-stable limit."""
+    limit = critical_time_step(scene.model)
+    if dt == "auto":
+        return safety * limit
+    _positive("dt", dt)
+    if dt > limit:
+        raise ValueError(f"dt = {dt:.4g} s is above the stability limit {limit:.4g} s of this scene "
+                         f"(linearised, Gershgorin bound); use dt <= {limit:.4g} or dt='auto'")
+    return float(dt)
+
+
+def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6,
+             out=None, snapshot_every: int = 1, progress: bool = True, state=None) -> Result:
+    """Run the explicit scheme and return the saved series and snapshots.
+
+    Args:
+        scene: a ``Scene`` (e.g. ``pdjax.sen()``).
+        t_end: end time, s.
+        dt: time step, s, or ``"auto"``; refused above the stability limit.
+        save_every: interval between saved frames, s (rounded to whole steps).
+        out: path of the HDF5 results file, or None.
+        snapshot_every: keep the fields ``u``, ``v``, ``softening`` every this many frames.
+        progress: show a progress bar on stderr.
+        state: a ``State`` to start from (default: rest at t = 0).
+
+    Returns:
+        ``Result`` with ``series`` (every frame, t = 0 included) and ``snapshots``.
+
+    Raises:
+        ValueError: bad input, before anything is compiled.
+        SimulationError: NaN/Inf or energy blow-up; the file keeps the frames before it.
+    """
+    _positive("t_end", t_end)
+    _positive("save_every", save_every)
+    dt = resolve_time_step(scene, dt)
+    if not isinstance(snapshot_every, int) or snapshot_every < 1:
+        raise ValueError(f"snapshot_every must be a positive integer, got {snapshot_every!r}")
+    if out is not None:
+        check_writable(out)
+    n_total = int(round(t_end / dt))
+    per_save = max(1, int(round(save_every / dt)))
+    blocks = [per_save] * (n_total // per_save) + ([n_total % per_save] if n_total % per_save else [])
+
+    model = scene.model
+    attrs = {**scene.attrs(), "dt": dt, "t_end": n_total * dt, "save_every": per_save * dt,
+             "snapshot_every": snapshot_every}
+    result = Result(attrs, scene.positions, scene.volumes,
+                    {k: [] for k in SERIES}, {"t": [], "u": [], "v": [], "softening": []})
+    writer = ResultsWriter(out, attrs, scene.positions, scene.volumes) if out is not None else None
+    dt_arr = jnp.asarray(dt, jnp.asarray(model.material.c).dtype)
+    state = initial_state(model) if state is None else state
+
+    def record(frame, index):
+        row = {k: np.asarray(frame[k]).item() for k in SERIES}
+        for k in SERIES:
+            result.series[k].append(row[k])
+        snap = None
+        if index % snapshot_every == 0 and "u" in frame:
+            snap = {k: np.asarray(frame[k]) for k in ("u", "v", "softening")}
+            result.snapshots["t"].append(row["t"])
+            for k, v in snap.items():
+                result.snapshots[k].append(v)
+        if writer is not None:
+            writer.append(row, snap)
+        return row
+
+    bar = _progress(n_total * dt, progress)
+    status = "complete"
+    try:
+        first = diagnostics.frame(model, state, dt_arr, True)
+        record(first, 0)
+        e0 = float(first["kinetic_energy"] + first["strain_energy"])
+        t_wall = time.perf_counter()
+        for index, n in enumerate(blocks, start=1):
+            start = state
+            state, frame = _advance(model, state, dt_arr, n, index % snapshot_every == 0)
+            if not bool(frame["finite"]):
+                flags = np.asarray(_finite_steps(model, start, dt_arr, n))
+                bad = int(start.step) + int(np.argmin(flags)) + 1
+                raise SimulationError(f"the state became NaN/Inf at step {bad} (t = {bad * dt * 1e6:.4f} us); "
+                                      f"frames up to t = {int(start.step) * dt * 1e6:.4f} us are saved")
+            row = record(frame, index)
+            total = row["kinetic_energy"] + row["strain_energy"] + row["fracture_energy"]
+            budget = ENERGY_BLOWUP_FACTOR * max(abs(row["external_work"]) + e0, 1e-12)
+            if total > budget:
+                raise SimulationError(f"energy blow-up at step {row['step']} (t = {row['t'] * 1e6:.4f} us): "
+                                      f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
+                                      f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
+            if bar is not None:
+                rate = (int(state.step) - int(first["step"])) / max(time.perf_counter() - t_wall, 1e-9)
+                bar.set_postfix_str(f"{rate:.0f} steps/s, tip {row['crack_tip'] * 1e3:.1f} mm")
+                bar.update(n * dt * 1e6)
+    except BaseException as err:
+        status = f"stopped: {err}"
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            writer.close(status)
+        result.series = {k: np.asarray(v) for k, v in result.series.items()}
+        result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
+        result.state = state
+    return result
+
+
+def _progress(total_s: float, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # tqdm is a core dependency; stay quiet if it is missing
+        return None
+    return tqdm(total=round(total_s * 1e6, 6), unit="us", file=sys.stderr, dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} us [{elapsed}<{remaining}{postfix}]")

@@ -1,0 +1,114 @@
+"""Explicit central-difference time stepping in ``lax.scan``, two levels deep.
+
+Velocity-Verlet form of the central difference scheme of the paper (section 8) and of
+NLMech, ``rho u_tt = L(u) + b``::
+
+    v_{n+1/2} = v_n + dt/2 a_n
+    u_{n+1}   = u_n + dt v_{n+1/2}
+    a_{n+1}   = (L(u_{n+1}) + b(t_{n+1})) / rho
+    v_{n+1}   = v_{n+1/2} + dt/2 a_{n+1}
+
+which is ``u_{n+1} = u_n + dt v_n + dt^2 a_n / 2``-consistent with the NLMech update and has
+the same displacements as the leapfrog.  One force evaluation per step.  With failure on,
+bonds are tested against ``k S_c`` at ``u_{n+1}`` before its force is computed.
+
+External work uses the trapezoid rule on the displacement increment,
+``W += sum (b_n + b_{n+1})/2 . (u_{n+1} - u_n) V``, consistent with the scheme to
+``O(dt^2)``.
+
+``rollout`` runs ``n_outer`` blocks of ``n_inner`` steps and calls ``frame(model, state)``
+after each block only (jax-cfd ``trajectory(repeated(step, n), m)``); ``checkpoint=True``
+wraps the inner block in ``jax.checkpoint`` so that reverse-mode memory is bounded by
+one block's carry per saved frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .energy import surviving_bonds
+
+
+class State(eqx.Module):
+    """Attributes:
+        u, v, a: displacement (m), velocity (m/s), acceleration (m/s^2), state shape.
+        alive: bond-shaped mask of unbroken bonds, or None when failure is off.
+        step: number of steps taken (int32); ``t = step * dt``.
+        work: external work done by the body force so far, J/m.
+    """
+
+    u: jnp.ndarray
+    v: jnp.ndarray
+    a: jnp.ndarray
+    alive: Any
+    step: jnp.ndarray
+    work: jnp.ndarray
+
+
+def acceleration(model, u, alive, t, material=None):
+    material = material or model.material
+    f = model.internal_force(u, alive, material)
+    return (f + model.loading.body_force(t)) / material.rho
+
+
+def initial_state(model, u0=None, v0=None, material=None) -> State:
+    """Rest (or the given ``u0``, ``v0`` node arrays) at ``t = 0``, all bonds intact."""
+    b = model.bonds
+    dtype = jnp.asarray(model.material.c).dtype
+    zeros = jnp.zeros(b.state_shape, dtype)
+    u = zeros if u0 is None else b.to_state(jnp.asarray(u0, dtype))
+    v = zeros if v0 is None else b.to_state(jnp.asarray(v0, dtype))
+    alive = b.valid if model.failure else None
+    a = _initial_acceleration(model, u, alive, material or model.material)
+    return State(u, v, a, alive, jnp.zeros((), jnp.int32), jnp.zeros((), dtype))
+
+
+@eqx.filter_jit
+def _initial_acceleration(model, u, alive, material):
+    return acceleration(model, u, alive, jnp.zeros((), u.dtype), material)
+
+
+def step(model, state: State, dt, material=None) -> State:
+    """One velocity-Verlet step of size ``dt`` (s)."""
+    material = material or model.material
+    dt = jnp.asarray(dt, state.u.dtype)
+    v_half = state.v + 0.5 * dt * state.a
+    du = dt * v_half
+    u = state.u + du
+    n = state.step + 1
+    t0, t1 = state.step * dt, n * dt
+    alive = state.alive
+    if model.failure:
+        S = model.bonds.bond_strain(u)
+        alive = surviving_bonds(S, model.bonds, material, alive, model.k)
+    a = acceleration(model, u, alive, t1, material)
+    v = v_half + 0.5 * dt * a
+    load = model.loading
+    mean_ramp = 0.5 * (load.ramp(t0) + load.ramp(t1))
+    work = state.work + load.f0 * mean_ramp * jnp.sum(load.profile * du * model.bonds.node_volume)
+    return State(u, v, a, alive, n, work)
+
+
+def rollout(model, state: State, dt, n_inner: int, n_outer: int,
+            frame: Callable | None = None, material=None, checkpoint: bool = False):
+    """``n_outer`` blocks of ``n_inner`` steps; returns ``(state, frames)`` where ``frames``
+    stacks ``frame(model, state)`` after each block (None if no ``frame``)."""
+
+    def inner(s, _):
+        return step(model, s, dt, material), None
+
+    def block(s):
+        return jax.lax.scan(inner, s, None, length=n_inner)[0]
+
+    if checkpoint:
+        block = jax.checkpoint(block)
+
+    def outer(s, _):
+        s = block(s)
+        return s, (frame(model, s) if frame is not None else None)
+
+    return jax.lax.scan(outer, state, None, length=n_outer)
