@@ -8,7 +8,8 @@ diagnostics use without knowing which layout they hold:
 * ``coef``, ``sqrt_r``: broadcastable to the bond shape; ``coef`` is the weight of
   ``g(sqrt(r) S)`` in the discrete energy ``PD = sum coef * g(sqrt(r) S)``;
 * ``valid``: bond-shaped mask of slots that hold a bond;
-* ``crossing``: bond-shaped mask of bonds that cross the line ``x2 = 0``;
+* ``crossing``: bond-shaped mask of bonds that cross the line ``x2 = 0``; ``near_line``:
+  node mask (state shape, no component axis) of ``|x2| < eps``;
 * ``node_any(mask)``: per-node "any bond of this node is in ``mask``", in state shape;
 * ``to_state(u)`` / ``from_state(s)``: between ``(N, 2)`` node arrays and the state shape;
   ``node_values(f)``: a per-node field of the state shape (no component axis) to ``(N,)``;
@@ -41,6 +42,7 @@ class PaddedBonds(eqx.Module):
     inv_r: jnp.ndarray  # (N, K)
     unit: jnp.ndarray  # (N, K, 2) e = (x_j - x_i)/|x_j - x_i|
     crossing: jnp.ndarray  # (N, K) bool
+    near_line: jnp.ndarray  # (N,) bool
     node_volume: jnp.ndarray  # (N, 1)
     x1: jnp.ndarray  # (N,)
 
@@ -132,5 +134,5 @@ def padded_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Notc
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.asarray(ok),
         coef=f(bond_weight(r, horizon, grid.h, influence)), sqrt_r=f(np.sqrt(r)), inv_r=f(1.0 / r),
         unit=jnp.asarray(np.broadcast_to(unit, (N, K, 2)).copy(), dtype),
-        crossing=jnp.asarray(cross & ok), node_volume=jnp.full((N, 1), grid.h**2, dtype),
+        crossing=jnp.asarray(cross & ok), near_line=jnp.asarray(np.abs(y) < horizon), node_volume=jnp.full((N, 1), grid.h**2, dtype),
         x1=jnp.asarray(grid.positions[:, 0], dtype))

@@ -28,8 +28,8 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
     S = bonds.bond_strain(state.u)
     soft = softened_bonds(S, bonds, mat, state.alive)
     soft_node = bonds.node_any(soft)
-    tip_nodes = bonds.node_any(soft & bonds.crossing)
-    tip = jnp.max(jnp.where(tip_nodes, bonds.x1, model.crack_origin))
+    tip = jnp.max(jnp.where(soft_node & bonds.near_line, bonds.x1, model.crack_origin))
+    line_tip = jnp.max(jnp.where(bonds.node_any(soft & bonds.crossing), bonds.x1, model.crack_origin))
     strain = energy_from_strain(S, bonds, mat, state.alive)
     kinetic = 0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2)
     if state.alive is not None:
@@ -43,6 +43,7 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
         "t": state.step * jnp.asarray(dt, strain.dtype),
         "step": state.step,
         "crack_tip": tip,
+        "centreline_tip": line_tip,
         "kinetic_energy": kinetic,
         "strain_energy": strain,
         "fracture_energy": fracture,

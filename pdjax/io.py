@@ -10,7 +10,8 @@ Layout (also in the README)::
     /mesh/volumes        (N,)   float64, m^2
     /series/<name>       (F,)   one value per save: t (s), step, crack_tip (m),
                          kinetic_energy, strain_energy, fracture_energy, external_work,
-                         energy_residual (J/m), failed_bonds, softened_nodes
+                         energy_residual (J/m), failed_bonds, softened_nodes,
+                         centreline_tip (m; see diagnostics.py for both tip definitions)
     /snapshots/t         (S,)   s
     /snapshots/u         (S, N, 2) m
     /snapshots/v         (S, N, 2) m/s
@@ -27,7 +28,7 @@ from dataclasses import dataclass, field
 import h5py
 import numpy as np
 
-SERIES = ("t", "step", "crack_tip", "kinetic_energy", "strain_energy", "fracture_energy",
+SERIES = ("t", "step", "crack_tip", "centreline_tip", "kinetic_energy", "strain_energy", "fracture_energy",
           "external_work", "energy_residual", "failed_bonds", "softened_nodes")
 SNAPSHOTS = ("u", "v", "softening")
 

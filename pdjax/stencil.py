@@ -27,6 +27,7 @@ class StencilBonds(eqx.Module):
 
     valid: jnp.ndarray  # (B, nx, ny) bool
     crossing: jnp.ndarray  # (B, 1, ny) bool: the bond crosses x2 = 0
+    near_line: jnp.ndarray  # (1, ny) bool: |x2| < eps
     x1: jnp.ndarray  # (nx, ny) node x1, m
     index: jnp.ndarray  # (2, N) int32 grid indices (i, j) of the N nodes
     offsets: tuple = eqx.field(static=True)  # ((dx, dy), ...)
@@ -122,7 +123,8 @@ def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Not
     X = np.broadcast_to(grid.xs[:, None], (grid.nx, grid.ny))
     I, J = grid.active_index
     return StencilBonds(
-        valid=jnp.asarray(valid), crossing=jnp.asarray(crossing), x1=jnp.asarray(X, dtype),
+        valid=jnp.asarray(valid), crossing=jnp.asarray(crossing),
+        near_line=jnp.asarray(np.abs(ys) < horizon)[None, :], x1=jnp.asarray(X, dtype),
         index=jnp.asarray(np.stack([I, J]), jnp.int32),
         offsets=tuple((int(dx), int(dy)) for dx, dy in offsets),
         weights=tuple(float(w) for w in 2.0 * bond_weight(r, horizon, grid.h, influence)),

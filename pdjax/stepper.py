@@ -12,8 +12,8 @@ which is ``u_{n+1} = u_n + dt v_n + dt^2 a_n / 2``-consistent with the NLMech up
 the same displacements as the leapfrog.  One force evaluation per step.  With failure on,
 bonds are tested against ``k S_c`` at ``u_{n+1}`` before its force is computed.
 
-External work uses the trapezoid rule on the displacement increment,
-``W += sum (b_n + b_{n+1})/2 . (u_{n+1} - u_n) V``, consistent with the scheme to
+External work uses the trapezoid rule on the power,
+``W += dt/2 (P_n + P_{n+1})``, ``P = sum b . v V``, consistent with the scheme to
 ``O(dt^2)``.
 
 ``rollout`` runs ``n_outer`` blocks of ``n_inner`` steps and calls ``frame(model, state)``
@@ -55,6 +55,12 @@ def acceleration(model, u, alive, t, material=None):
     return (f + model.loading.body_force(t)) / material.rho
 
 
+def power(model, v, t):
+    """``P = sum_i b(x_i, t) . v_i V_i``, W/m."""
+    load = model.loading
+    return load.f0 * load.ramp(t) * jnp.sum(load.profile * v * model.bonds.node_volume)
+
+
 def initial_state(model, u0=None, v0=None, material=None) -> State:
     """Rest (or the given ``u0``, ``v0`` node arrays) at ``t = 0``, all bonds intact."""
     b = model.bonds
@@ -87,9 +93,7 @@ def step(model, state: State, dt, material=None) -> State:
         alive = surviving_bonds(S, model.bonds, material, alive, model.k)
     a = acceleration(model, u, alive, t1, material)
     v = v_half + 0.5 * dt * a
-    load = model.loading
-    mean_ramp = 0.5 * (load.ramp(t0) + load.ramp(t1))
-    work = state.work + load.f0 * mean_ramp * jnp.sum(load.profile * du * model.bonds.node_volume)
+    work = state.work + 0.5 * dt * (power(model, state.v, t0) + power(model, v, t1))
     return State(u, v, a, alive, n, work)
 
 

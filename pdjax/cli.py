@@ -1,0 +1,84 @@
+"""Command line: ``pdjax sen ...`` runs the single edge notch and writes HDF5 + PNG."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+#: The default run: the paper's problem at eps = 2.5 mm, m = 4, to T = 560 us, at a time
+#: step 2.5x the paper's (see README, "Default run"); --dt 2e-8 gives the paper's.
+DEFAULT_DT = 0.05e-6
+
+
+def _sen_parser(sub):
+    p = sub.add_parser("sen", help="run the single edge notch in tension (paper, section 8)",
+                       description="Run the single edge notch. Default: eps = 2.5 mm, m = 4, "
+                                   "calibrated preset, T = 560 us, dt = 0.05 us (the paper's dt is "
+                                   "0.02 us: add --dt 2e-8). Writes OUT (HDF5) and OUT with .png.")
+    p.add_argument("--horizon", type=float, default=2.5e-3, help="horizon eps in m (default 2.5e-3)")
+    p.add_argument("--m", type=float, default=4, help="eps / h (default 4)")
+    p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"],
+                   help="potential constants (default calibrated: E = 3.24 GPa, Gc = 500 J/m^2)")
+    p.add_argument("--influence", default="normalized", choices=["normalized", "paper"])
+    p.add_argument("--c", type=float, default=None, help="override c")
+    p.add_argument("--beta", type=float, default=None, help="override beta")
+    p.add_argument("--E", type=float, default=3.24e9, help="Young modulus target, Pa")
+    p.add_argument("--Gc", type=float, default=500.0, help="fracture toughness target, J/m^2")
+    p.add_argument("--rho", type=float, default=1200.0, help="density, kg/m^3")
+    p.add_argument("--f0", type=float, default=1e10, help="load rate, Pa/s")
+    p.add_argument("--dt", default=str(DEFAULT_DT), help="time step in s, or 'auto' (default 5e-8)")
+    p.add_argument("--t-end", type=float, default=560e-6, help="end time in s (default 5.6e-4)")
+    p.add_argument("--save-every", type=float, default=10e-6, help="save interval in s (default 1e-5)")
+    p.add_argument("--snapshot-every", type=int, default=1, help="keep fields every n saves")
+    p.add_argument("--failure", default="on", choices=["on", "off"], help="bond failure at k S_c")
+    p.add_argument("--k", type=float, default=10.0, help="failure threshold factor (default 10)")
+    p.add_argument("--layout", default="stencil", choices=["stencil", "padded"])
+    p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--out", default="sen.h5", help="results file (default sen.h5)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run_sen(args) -> int:
+    import pdjax
+    from pdjax.plotting import plot_run
+
+    dt = args.dt if args.dt == "auto" else float(args.dt)
+    t0 = time.perf_counter()
+    scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
+                      c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
+                      failure=args.failure == "on", k=args.k, layout=args.layout,
+                      precision=args.precision)
+    print(f"pdjax sen: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds, "
+          f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
+          f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    result = pdjax.simulate(scene, t_end=args.t_end, dt=dt, save_every=args.save_every, out=args.out,
+                            snapshot_every=args.snapshot_every, progress=not args.quiet)
+    png = os.path.splitext(args.out)[0] + ".png"
+    if not args.no_plot:
+        plot_run(result, png)
+    s = result.series
+    print(f"done in {time.perf_counter() - t0:.1f} s: {int(s['step'][-1])} steps, crack tip "
+          f"{s['crack_tip'][-1] * 1e3:.2f} mm at t = {s['t'][-1] * 1e6:.1f} us; wrote {args.out}"
+          + ("" if args.no_plot else f" and {png}"))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="pdjax", description="Differentiable cohesive peridynamics")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _sen_parser(sub)
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "sen":
+            return run_sen(args)
+    except ValueError as err:
+        print(f"pdjax: error: {err}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""The single-edge-notch scene: loading, notch, geometry, input checks."""
+
+import numpy as np
+import pytest
+
+import pdjax
+from conftest import small_sen
+from pdjax.geometry import Notch
+
+
+def test_total_body_force_equals_traction_times_width(scene):
+    V = scene.volumes[:, None]
+    x = scene.positions
+    for t in (100e-6, 350e-6, 500e-6):
+        b = np.asarray(scene.body_force(t)) * V
+        traction = 1e10 * min(t, 350e-6)
+        top = x[:, 1] > 0
+        assert b[top, 1].sum() == pytest.approx(traction * 0.1, rel=1e-12)
+        assert b[~top, 1].sum() == pytest.approx(-traction * 0.1, rel=1e-12)
+        assert np.abs(b[:, 0]).max() == 0
+        loaded = np.abs(b[:, 1]) > 0
+        assert np.all(np.abs(x[loaded, 1]) > 0.15 - scene.meta["horizon"])
+
+
+def test_notch_nodes_removed(scene):
+    h, eps = scene.meta["h"], scene.meta["horizon"]
+    nx, ny = scene.meta["grid_shape"]
+    assert scene.n_nodes == nx * ny - round(0.025 / h) * round(2 * eps / h)
+    x = scene.positions
+    assert not np.any((x[:, 0] < 0.025) & (np.abs(x[:, 1]) < eps))
+
+
+@pytest.mark.parametrize("m", [3, 4])
+def test_no_bond_crosses_the_notch(m):
+    scene = small_sen(m=m, layout="padded")
+    b = scene.model.bonds
+    x = scene.positions
+    nbr, valid = np.asarray(b.neighbours), np.asarray(b.valid)
+    i, k = np.nonzero(valid)
+    p, q = x[i], x[nbr[i, k]]
+    ts = np.linspace(0, 1, 101)[:, None, None]
+    seg = p[None] + ts * (q - p)[None]
+    eps = scene.meta["horizon"]
+    inside = (seg[..., 0] < 0.025 - 1e-12) & (np.abs(seg[..., 1]) < eps - 1e-12)
+    assert not inside.any()
+    # and some pairs within the horizon were removed because the notch cuts them
+    notch = Notch(-1.0, 0.025, -eps, eps)
+    cut = 0
+    for (dx, dy) in [(1, 1), (1, 2), (2, 1)]:
+        pts = x + np.array([dx, dy]) * scene.meta["h"]
+        cut += int(notch.cuts(x, pts).sum())
+    assert cut > 0
+
+
+def test_crossing_flags_match_positions(padded_scene):
+    b = padded_scene.model.bonds
+    y = padded_scene.positions[:, 1]
+    nbr, valid, crossing = (np.asarray(a) for a in (b.neighbours, b.valid, b.crossing))
+    expect = valid & (np.sign(y)[:, None] != np.sign(y[nbr]))
+    assert np.array_equal(crossing, expect)
+
+
+def test_stencil_and_padded_count_the_same_bonds(scene, padded_scene):
+    assert scene.meta["n_bonds"] == padded_scene.meta["n_bonds"] > 0
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(horizon=-1e-3), "horizon"), (dict(horizon=float("nan")), "horizon"),
+    (dict(horizon=0.0), "horizon"), (dict(horizon=2.5), "metres"),
+    (dict(m=1), "m = "), (dict(preset="nope"), "preset"), (dict(E=3.24), "Pa"),
+    (dict(influence="gauss"), "influence"), (dict(layout="tree"), "layout"),
+    (dict(precision="float16"), "precision"), (dict(m=3.33), "divide"),
+])
+def test_bad_scene_input_raises(kwargs, match):
+    args = dict(horizon=0.01)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        pdjax.sen(**args)
+
+
+def test_presets():
+    cal = small_sen()
+    pap = small_sen(preset="paper")
+    assert float(pap.material.c) == pytest.approx(392.7)
+    assert float(pap.material.beta) == pytest.approx(1.3201e7)
+    assert float(cal.material.beta) == pytest.approx(float(pap.material.beta) / 2, rel=0.05)
+    assert float(small_sen(c=100.0).material.c) == 100.0
