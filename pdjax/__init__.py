@@ -17,7 +17,8 @@ from .stepper import State, initial_state, rollout, step  # noqa: E402
 from .simulate import SimulationError, simulate  # noqa: E402
 from .io import Result, read_results  # noqa: E402
 from .stability import critical_time_step  # noqa: E402
+from .calibration import calibrate  # noqa: E402
 
-__all__ = ["Material", "Model", "Result", "Scene", "SimulationError", "State", "continuum_constants",
+__all__ = ["Material", "Model", "Result", "Scene", "SimulationError", "State", "calibrate", "continuum_constants",
            "continuum_moduli", "critical_time_step", "read_results", "simulate",
            "initial_state", "paper_constants", "rollout", "sen", "step"]

@@ -66,14 +66,49 @@ def run_sen(args) -> int:
     return 0
 
 
+def _calibrate_parser(sub):
+    p = sub.add_parser("calibrate", help="fit c and beta to E and Gc on the lattice (virtual tests)",
+                       description="Fit (c, beta) so that the discrete model's virtual tests give E and "
+                                   "Gc; print the fit and the measured E, nu, Gc of the fitted and of "
+                                   "the paper's constants (c = 392.7, beta = 1.3201e7).")
+    p.add_argument("--E", type=float, default=3.24e9, help="Young modulus target, Pa (default 3.24e9)")
+    p.add_argument("--Gc", type=float, default=500.0, help="fracture toughness target, J/m^2 (default 500)")
+    p.add_argument("--horizon", type=float, default=2.5e-3, help="horizon eps in m (default 2.5e-3)")
+    p.add_argument("--m", type=float, default=4, help="eps / h (default 4)")
+    p.add_argument("--influence", default="normalized", choices=["normalized", "paper"])
+    p.add_argument("--k", type=float, default=None,
+                   help="failure factor: bonds break at k S_c (default: full separation)")
+
+
+def run_calibrate(args) -> int:
+    from pdjax.calibration import calibrate
+    from pdjax.scenes import PAPER_CONSTANTS
+    from pdjax.virtual_tests import measure
+
+    fit = calibrate(args.E, args.Gc, args.horizon, args.m, args.influence, args.k)
+    print(f"lattice eps = {args.horizon:g} m, m = {args.m:g}, influence {args.influence}, "
+          f"k = {args.k if args.k is not None else 'none (full separation)'}; targets E = {args.E:.6g} Pa, "
+          f"Gc = {args.Gc:.6g} J/m^2")
+    print(f"fit: {fit.iterations} L-BFGS iterations, residuals E {fit.residuals['E']:.1e}, "
+          f"Gc {fit.residuals['Gc']:.1e}")
+    print(f"{'':12s}{'c':>12s}{'beta':>14s}{'E (Pa)':>14s}{'nu':>8s}{'Gc (J/m^2)':>12s}")
+    for name, (c, beta) in (("calibrated", (fit.c, fit.beta)), ("paper", PAPER_CONSTANTS)):
+        mod = measure(c, beta, args.horizon, args.m, args.influence, args.k)
+        print(f"{name:12s}{c:12.6g}{beta:14.6g}{mod['E']:14.6g}{mod['nu']:8.4f}{mod['Gc']:12.6g}")
+    return 0 if fit.converged else 1
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="pdjax", description="Differentiable cohesive peridynamics")
     sub = parser.add_subparsers(dest="command", required=True)
     _sen_parser(sub)
+    _calibrate_parser(sub)
     args = parser.parse_args(argv)
     try:
         if args.command == "sen":
             return run_sen(args)
+        if args.command == "calibrate":
+            return run_calibrate(args)
     except ValueError as err:
         print(f"pdjax: error: {err}", file=sys.stderr)
         return 2
