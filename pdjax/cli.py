@@ -36,6 +36,8 @@ def _sen_parser(sub):
     p.add_argument("--k", type=float, default=10.0, help="failure threshold factor (default 10)")
     p.add_argument("--layout", default="stencil", choices=["stencil", "padded"])
     p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--symmetric", action="store_true",
+                   help="integrate the upper half only, mirrored across x2 = 0 (about 2x faster)")
     p.add_argument("--out", default="sen.h5", help="results file (default sen.h5)")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -50,7 +52,7 @@ def run_sen(args) -> int:
     scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
                       c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
                       failure=args.failure == "on", k=args.k, layout=args.layout,
-                      precision=args.precision)
+                      precision=args.precision, symmetric=args.symmetric)
     print(f"pdjax sen: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds, "
           f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
           f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)

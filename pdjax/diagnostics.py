@@ -13,6 +13,8 @@ Definitions (paper, sections 2 and 8; NOTES.md):
   fracture energy: the energy ``coef * c (1 - exp(-k^2/2))`` each broken bond held when it
   broke (``g`` at ``k S_c``); external work ``W`` (stepper);
 * energy balance residual ``K + PD + fracture - W`` (zero up to time-discretisation error).
+
+Energies are those of the whole body, also for a mirrored half-domain scene.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
     else:
         failed = jnp.zeros((), jnp.int32)
         fracture = jnp.zeros((), strain.dtype)
+    scale = getattr(bonds, "energy_scale", 1.0)  # a mirrored half reports the full body
+    strain, kinetic, fracture = scale * strain, scale * kinetic, scale * fracture
+    work = scale * state.work
     out = {
         "t": state.step * jnp.asarray(dt, strain.dtype),
         "step": state.step,
@@ -47,8 +52,8 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
         "kinetic_energy": kinetic,
         "strain_energy": strain,
         "fracture_energy": fracture,
-        "external_work": state.work,
-        "energy_residual": kinetic + strain + fracture - state.work,
+        "external_work": work,
+        "energy_residual": kinetic + strain + fracture - work,
         "failed_bonds": failed,
         "softened_nodes": jnp.sum(soft_node),
         "finite": jnp.all(jnp.isfinite(state.u)) & jnp.all(jnp.isfinite(state.v)),

@@ -25,17 +25,20 @@ def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
 
 
 def fused_force(u, bonds, material, alive=None):
-    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout."""
+    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not)."""
     alive = bonds.valid if alive is None else alive
-    views = bonds.neighbour_views(u)
-    fx = jnp.zeros_like(u[0])
-    fy = jnp.zeros_like(u[1])
+    ue = bonds.extend(u)
+    views = bonds.neighbour_views(ue)
+    fx = jnp.zeros_like(ue[0])
+    fy = jnp.zeros_like(ue[1])
     scale = 1.0 / bonds.node_volume
     for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.units, bonds.inverse, bonds.roots,
                                                      bonds.weights)):
-        S = ((v[0] - u[0]) * ex + (v[1] - u[1]) * ey) * ir
+        S = ((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
         t = jnp.where(alive[b], bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
+        if bonds.ghost_rows:
+            t = t * bonds.share[b]
         net = t - bonds.shift_back(t, b)
         fx = fx + ex * net
         fy = fy + ey * net
-    return jnp.stack([fx, fy])
+    return bonds.fold(jnp.stack([fx, fy]))

@@ -56,7 +56,7 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         c: float | None = None, beta: float | None = None,
         f0: float = 1e10, ramp_time: float = 350e-6, notch_length: float = 0.025,
         width: float = 0.1, height: float = 0.3, layout: str = "stencil",
-        kernel: str | None = None, precision: str = "float64") -> Scene:
+        kernel: str | None = None, precision: str = "float64", symmetric: bool = False) -> Scene:
     """Build the single-edge-notch scene.
 
     Args:
@@ -70,6 +70,9 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         layout: ``"stencil"`` (grid shifts) or ``"padded"`` (neighbour table).
         kernel: ``"fused"`` or ``"grad"``; default fused for the stencil layout.
         precision: ``"float64"`` or ``"float32"``.
+        symmetric: integrate the upper half only, mirrored across ``x2 = 0`` (``u1`` even,
+            ``u2`` odd); stencil layout only.  Positions and fields are the upper half's;
+            energies in the diagnostics are the whole body's.
 
     Returns:
         A ``Scene``.
@@ -96,6 +99,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         raise ValueError(f"kernel {kernel!r} is not available for layout {layout!r}")
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
+    if symmetric and layout != "stencil":
+        raise ValueError("symmetric=True needs the stencil layout")
     if notch_length >= width:
         raise ValueError("the notch must be shorter than the plate")
 
@@ -103,8 +108,10 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     dtype = jnp.float64 if precision == "float64" else jnp.float32
     notch = Notch(-1.0, notch_length, -horizon, horizon)
     grid = rectangle_grid(width, height, h, 0.0, -height / 2, notches=(notch,))
-    build = stencil_bonds if layout == "stencil" else padded_bonds
-    bonds = build(grid, horizon, influence, (notch,), dtype)
+    if layout == "stencil":
+        bonds = stencil_bonds(grid, horizon, influence, (notch,), dtype, mirror=symmetric)
+    else:
+        bonds = padded_bonds(grid, horizon, influence, (notch,), dtype)
 
     c0, beta0 = preset_constants(preset, E, Gc, influence, horizon, m)
     c = c0 if c is None else c
@@ -119,8 +126,10 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     bottom = pts[..., 1] < -height / 2 + horizon
     prof = np.zeros(pts.shape)
     prof[..., 1] = (top.astype(float) - bottom.astype(float)) * grid.active / horizon
-    prof = prof[grid.active_index]
-    profile = bonds.to_state(jnp.asarray(prof, dtype))
+    upper = pts[..., 1] > 0
+    keep = grid.active & upper if symmetric else grid.active
+    positions = pts[keep]
+    profile = bonds.to_state(jnp.asarray(prof[keep], dtype))
     loading = Loading(jnp.asarray(f0, dtype), jnp.asarray(ramp_time, dtype), profile)
 
     model = Model(bonds, material, loading, bool(failure), float(k), kernel, float(notch_length))
@@ -128,6 +137,6 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
             "E": float(E), "Gc": float(Gc), "influence": influence, "preset": preset,
             "layout": layout, "precision": precision, "notch_length": float(notch_length),
             "width": float(width), "height": float(height), "origin": (0.0, -height / 2),
-            "grid_shape": (grid.nx, grid.ny), "n_nodes": len(grid.positions),
+            "grid_shape": (grid.nx, grid.ny), "n_nodes": len(positions), "symmetric": bool(symmetric),
             "n_bonds": bonds.n_bonds, "pdjax_version": __version__}
-    return Scene(model, grid.positions, meta)
+    return Scene(model, positions, meta)

@@ -39,6 +39,7 @@ class State(eqx.Module):
         alive: bond-shaped mask of unbroken bonds, or None when failure is off.
         step: number of steps taken (int32); ``t = step * dt``.
         work: external work done by the body force so far, J/m.
+        u_lo: Kahan compensation of ``u`` (the low-order bits lost by ``u += dt v``), or None.
     """
 
     u: jnp.ndarray
@@ -47,6 +48,7 @@ class State(eqx.Module):
     alive: Any
     step: jnp.ndarray
     work: jnp.ndarray
+    u_lo: Any = None
 
 
 def acceleration(model, u, alive, t, material=None):
@@ -61,8 +63,12 @@ def power(model, v, t):
     return load.f0 * load.ramp(t) * jnp.sum(load.profile * v * model.bonds.node_volume)
 
 
-def initial_state(model, u0=None, v0=None, material=None) -> State:
-    """Rest (or the given ``u0``, ``v0`` node arrays) at ``t = 0``, all bonds intact."""
+def initial_state(model, u0=None, v0=None, material=None, compensated: bool | None = None) -> State:
+    """Rest (or the given ``u0``, ``v0`` node arrays) at ``t = 0``, all bonds intact.
+
+    ``compensated`` (default: on in float32) keeps a Kahan compensation of ``u``: in float32
+    an increment ``dt v`` of 2e-8 m on ``u`` of 1e-4 m keeps only 3 significant digits, and
+    over 1e5 steps the lost bits add up to the size of the strains' own displacements."""
     b = model.bonds
     dtype = jnp.asarray(model.material.c).dtype
     zeros = jnp.zeros(b.state_shape, dtype)
@@ -70,7 +76,10 @@ def initial_state(model, u0=None, v0=None, material=None) -> State:
     v = zeros if v0 is None else b.to_state(jnp.asarray(v0, dtype))
     alive = b.valid if model.failure else None
     a = _initial_acceleration(model, u, alive, material or model.material)
-    return State(u, v, a, alive, jnp.zeros((), jnp.int32), jnp.zeros((), dtype))
+    if compensated is None:
+        compensated = jnp.dtype(dtype) == jnp.float32
+    u_lo = jnp.zeros_like(u) if compensated else None
+    return State(u, v, a, alive, jnp.zeros((), jnp.int32), jnp.zeros((), dtype), u_lo)
 
 
 @eqx.filter_jit
@@ -84,7 +93,13 @@ def step(model, state: State, dt, material=None) -> State:
     dt = jnp.asarray(dt, state.u.dtype)
     v_half = state.v + 0.5 * dt * state.a
     du = dt * v_half
-    u = state.u + du
+    u_lo = state.u_lo
+    if u_lo is None:
+        u = state.u + du
+    else:  # Kahan summation of u += du
+        y = du - u_lo
+        u = state.u + y
+        u_lo = (u - state.u) - y
     n = state.step + 1
     t0, t1 = state.step * dt, n * dt
     alive = state.alive
@@ -94,7 +109,7 @@ def step(model, state: State, dt, material=None) -> State:
     a = acceleration(model, u, alive, t1, material)
     v = v_half + 0.5 * dt * a
     work = state.work + 0.5 * dt * (power(model, state.v, t0) + power(model, v, t1))
-    return State(u, v, a, alive, n, work)
+    return State(u, v, a, alive, n, work, u_lo)
 
 
 def rollout(model, state: State, dt, n_inner: int, n_outer: int,
