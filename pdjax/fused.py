@@ -24,9 +24,14 @@ def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
     return weight * sqrt_r * inv_r * dg
 
 
-def fused_force(u, bonds, material, alive=None):
-    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not)."""
+def fused_force(u, bonds, material, alive=None, k: float | None = None):
+    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not).
+
+    With ``k``, also applies irreversible failure in the same pass, exactly as
+    ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``) before the force, and returns
+    ``(force, alive)``: one strain evaluation per bond and step instead of two."""
     alive = bonds.valid if alive is None else alive
+    survivors = []
     ue = bonds.extend(u)
     views = bonds.neighbour_views(ue)
     fx = jnp.zeros_like(ue[0])
@@ -35,10 +40,15 @@ def fused_force(u, bonds, material, alive=None):
     for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.units, bonds.inverse, bonds.roots,
                                                      bonds.weights)):
         S = ((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
-        t = jnp.where(alive[b], bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
+        live = alive[b]
+        if k is not None:
+            live = live & (jnp.abs(S) <= k * material.critical_strain(sr))
+            survivors.append(live)
+        t = jnp.where(live, bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
         if bonds.ghost_rows:
             t = t * bonds.share[b]
         net = t - bonds.shift_back(t, b)
         fx = fx + ex * net
         fy = fy + ey * net
-    return bonds.fold(jnp.stack([fx, fy]))
+    force = bonds.fold(jnp.stack([fx, fy]))
+    return force if k is None else (force, jnp.stack(survivors))

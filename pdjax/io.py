@@ -16,6 +16,8 @@ Layout (also in the README)::
     /snapshots/u         (S, N, 2) m
     /snapshots/v         (S, N, 2) m/s
     /snapshots/softening (S, N) bool
+    /checkpoint/*        the stepper state after the last checkpointed frame (u, v, a,
+                         alive, u_lo, step, work, frame), for ``simulate(..., resume=True)``
 
 Energies are per metre of thickness (plane strain).
 """
@@ -67,9 +69,25 @@ def check_writable(path) -> None:
 
 
 class ResultsWriter:
-    """Appends frames to a results file as they are computed (resizable datasets)."""
+    """Appends frames to a results file as they are computed (resizable datasets).
 
-    def __init__(self, path, attrs: dict, positions, volumes):
+    ``resume_frames=None`` starts a new file; an integer reopens an existing one and keeps
+    its first ``resume_frames`` frames (and the snapshots among them)."""
+
+    def __init__(self, path, attrs: dict, positions, volumes, resume_frames: int | None = None):
+        self.n = len(positions)
+        if resume_frames is not None:
+            self.file = h5py.File(path, "a")
+            self.series, self.snaps = self.file["series"], self.file["snapshots"]
+            for name in self.series:
+                self.series[name].resize(resume_frames, axis=0)
+            t_last = self.series["t"][resume_frames - 1]
+            if "t" in self.snaps:
+                keep = int(np.sum(self.snaps["t"][...] <= t_last * (1 + 1e-12)))
+                for name in self.snaps:
+                    self.snaps[name].resize(keep, axis=0)
+            self.file.attrs["status"] = "running"
+            return
         self.file = h5py.File(path, "w")
         for k, v in attrs.items():
             self.file.attrs[k] = _attr(v)
@@ -79,7 +97,6 @@ class ResultsWriter:
         mesh["volumes"] = np.asarray(volumes, np.float64)
         self.series = self.file.create_group("series")
         self.snaps = self.file.create_group("snapshots")
-        self.n = len(positions)
 
     def _append(self, group, name, value, shape_tail=(), dtype=None):
         value = np.asarray(value, dtype)
@@ -101,10 +118,36 @@ class ResultsWriter:
             self._append(self.snaps, "softening", snapshot["softening"], (self.n,), bool)
         self.file.flush()
 
+    def checkpoint(self, state, frame: int) -> None:
+        """Store the stepper state (overwriting the previous checkpoint)."""
+        group = self.file.require_group("checkpoint")
+        for name in ("u", "v", "a", "alive", "u_lo", "step", "work"):
+            value = getattr(state, name)
+            if value is None:
+                continue
+            value = np.asarray(value)
+            if name in group and group[name].shape == value.shape:
+                group[name][...] = value
+            else:
+                if name in group:
+                    del group[name]
+                group.create_dataset(name, data=value)
+        group.attrs["frame"] = frame
+        self.file.flush()
+
     def close(self, status: str = "complete") -> None:
         if self.file.id.valid:
             self.file.attrs["status"] = status
             self.file.close()
+
+
+def read_checkpoint(path) -> tuple[dict, int] | None:
+    """``(arrays, frame)`` of a file's checkpoint, or None."""
+    with h5py.File(path, "r") as f:
+        if "checkpoint" not in f:
+            return None
+        g = f["checkpoint"]
+        return {k: g[k][...] for k in g}, int(g.attrs["frame"])
 
 
 def read_results(path) -> Result:

@@ -10,6 +10,7 @@ start to name the first bad step; everything saved before it stays in the file.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 
@@ -19,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import diagnostics
-from .io import Result, ResultsWriter, SERIES, check_writable
+from .io import Result, ResultsWriter, SERIES, check_writable, read_checkpoint, read_results
 from .stability import critical_time_step
 from .stepper import initial_state, rollout, step
 
@@ -64,7 +65,8 @@ def resolve_time_step(scene, dt, safety: float = 0.5) -> float:
 
 
 def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6,
-             out=None, snapshot_every: int = 1, progress: bool = True, state=None) -> Result:
+             out=None, snapshot_every: int = 1, progress: bool = True, state=None,
+             checkpoint_every: int = 0, resume: bool = False) -> Result:
     """Run the explicit scheme and return the saved series and snapshots.
 
     Args:
@@ -76,6 +78,9 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         snapshot_every: keep the fields ``u``, ``v``, ``softening`` every this many frames.
         progress: show a progress bar on stderr.
         state: a ``State`` to start from (default: rest at t = 0).
+        checkpoint_every: store the stepper state in ``out`` every this many frames (0: never).
+        resume: if ``out`` holds an unfinished run of the same settings with a checkpoint,
+            continue it from there (a finished one is read back and returned as it is).
 
     Returns:
         ``Result`` with ``series`` (every frame, t = 0 included) and ``snapshots``.
@@ -100,9 +105,29 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
              "snapshot_every": snapshot_every}
     result = Result(attrs, scene.positions, scene.volumes,
                     {k: [] for k in SERIES}, {"t": [], "u": [], "v": [], "softening": []})
-    writer = ResultsWriter(out, attrs, scene.positions, scene.volumes) if out is not None else None
     dt_arr = jnp.asarray(dt, jnp.asarray(model.material.c).dtype)
     state = initial_state(model) if state is None else state
+    done = 0  # frames already computed (resume)
+    if resume and out is not None and os.path.exists(out):
+        previous = _resumable(out, attrs)
+        if previous is not None and previous.attrs.get("status") == "complete":
+            return previous
+        saved = read_checkpoint(out) if previous is not None else None
+        if saved is not None:
+            arrays, done = saved
+            state = _state_from(state, arrays)
+            for k in SERIES:
+                result.series[k] = list(previous.series[k][:done + 1])
+            t_last = result.series["t"][-1]
+            keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
+            for k in result.snapshots:
+                result.snapshots[k] = list(np.asarray(previous.snapshots.get(k, []))[keep]) if keep.size else []
+    if out is None:
+        writer = None
+    elif done:
+        writer = ResultsWriter(out, attrs, scene.positions, scene.volumes, resume_frames=done + 1)
+    else:
+        writer = ResultsWriter(out, attrs, scene.positions, scene.volumes)
 
     def record(frame, index):
         row = {k: np.asarray(frame[k]).item() for k in SERIES}
@@ -119,13 +144,18 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         return row
 
     bar = _progress(n_total * dt, progress)
+    if bar is not None and done:
+        bar.update(sum(blocks[:done]) * dt * 1e6)
     status = "complete"
     try:
         first = diagnostics.frame(model, state, dt_arr, True)
-        record(first, 0)
-        e0 = float(first["kinetic_energy"] + first["strain_energy"])
+        if not done:
+            record(first, 0)
+        e0 = float(result.series["kinetic_energy"][0] + result.series["strain_energy"][0])
         t_wall = time.perf_counter()
         for index, n in enumerate(blocks, start=1):
+            if index <= done:
+                continue
             start = state
             state, frame = _advance(model, state, dt_arr, n, index % snapshot_every == 0)
             if not bool(frame["finite"]):
@@ -140,6 +170,8 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
                 raise SimulationError(f"energy blow-up at step {row['step']} (t = {row['t'] * 1e6:.4f} us): "
                                       f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
                                       f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
+            if writer is not None and checkpoint_every and index % checkpoint_every == 0:
+                writer.checkpoint(state, index)
             if bar is not None:
                 rate = (int(state.step) - int(first["step"])) / max(time.perf_counter() - t_wall, 1e-9)
                 bar.set_postfix_str(f"{rate:.0f} steps/s, tip {row['crack_tip'] * 1e3:.1f} mm")
@@ -156,6 +188,30 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
         result.state = state
     return result
+
+
+def _resumable(out, attrs):
+    """The previous run in ``out`` if it has the same settings, else None (started anew)."""
+    try:
+        previous = read_results(out)
+    except (OSError, KeyError):
+        return None
+    keys = ("horizon", "m", "dt", "t_end", "save_every", "snapshot_every", "c", "beta", "preset",
+            "precision", "failure", "symmetric")
+    same = all(np.all(np.asarray(previous.attrs.get(k)) == np.asarray(attrs.get(k))) for k in keys
+               if k in attrs)
+    if not same:
+        raise ValueError(f"{out} holds a run with other settings; remove it or choose another --out")
+    return previous
+
+
+def _state_from(template, arrays):
+    """A ``State`` shaped like ``template`` with the checkpoint's arrays."""
+    fields = {}
+    for name in ("u", "v", "a", "alive", "u_lo", "step", "work"):
+        ref = getattr(template, name)
+        fields[name] = None if ref is None else jnp.asarray(arrays[name], ref.dtype)
+    return type(template)(**fields)
 
 
 def _progress(total_s: float, enabled: bool):

@@ -103,10 +103,15 @@ def step(model, state: State, dt, material=None) -> State:
     n = state.step + 1
     t0, t1 = state.step * dt, n * dt
     alive = state.alive
-    if model.failure:
-        S = model.bonds.bond_strain(u)
-        alive = surviving_bonds(S, model.bonds, material, alive, model.k)
-    a = acceleration(model, u, alive, t1, material)
+    if model.failure and model.kernel == "fused":
+        from .fused import fused_force
+        f, alive = fused_force(u, model.bonds, material, alive, k=model.k)
+        a = (f + model.loading.body_force(t1)) / material.rho
+    else:
+        if model.failure:
+            S = model.bonds.bond_strain(u)
+            alive = surviving_bonds(S, model.bonds, material, alive, model.k)
+        a = acceleration(model, u, alive, t1, material)
     v = v_half + 0.5 * dt * a
     work = state.work + 0.5 * dt * (power(model, state.v, t0) + power(model, v, t1))
     return State(u, v, a, alive, n, work, u_lo)

@@ -100,3 +100,17 @@ def test_energy_is_smooth_double_well(scene):
     plateau = float(scene.material.c) * sum(
         w * float(np.asarray(b.valid[i]).sum()) for i, w in enumerate(b.weights) if bonds_with_strain[i])
     assert float(scene.energy(stretch(1.0))) == pytest.approx(plateau, rel=1e-9)
+
+
+def test_fused_failure_pass_matches_separate_update(rng):
+    from pdjax.energy import surviving_bonds
+    scene = small_sen()
+    b, mat = scene.model.bonds, scene.material
+    u = b.to_state(rng.normal(size=(scene.n_nodes, 2)) * 2e-4)
+    alive0 = b.valid & (jax.random.uniform(jax.random.PRNGKey(1), b.valid.shape) > 0.1)
+    expect_alive = surviving_bonds(b.bond_strain(u), b, mat, alive0, 10.0)
+    f, alive = fused_force(u, b, mat, alive0, k=10.0)
+    assert bool(jnp.all(alive == expect_alive))
+    assert int(jnp.sum(alive0 & ~alive)) > 0  # some bonds do break in this state
+    ref = internal_force(u, b, mat, expect_alive)
+    assert float(jnp.max(jnp.abs(f - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))

@@ -81,3 +81,37 @@ def test_nan_stops_the_run_and_keeps_saved_frames(tmp_path, scene):
 def test_dt_auto_is_below_the_limit(scene):
     res = pdjax.simulate(scene, t_end=2e-6, dt="auto", save_every=1e-6, progress=False)
     assert res.attrs["dt"] <= pdjax.critical_time_step(scene.model)
+
+
+def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
+    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
+    whole = pdjax.simulate(scene, **kw)
+    out = str(tmp_path / "resume.h5")
+    import sys
+    sim = sys.modules["pdjax.simulate"]
+    real, calls = sim._advance, []
+
+    def flaky(*args):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt("session ended")
+        return real(*args)
+
+    monkeypatch.setattr(sim, "_advance", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        pdjax.simulate(scene, out=out, **kw)
+    monkeypatch.setattr(sim, "_advance", real)
+    assert pdjax.read_results(out).series["t"].shape == (4,)  # t = 0 and three frames
+    resumed = pdjax.simulate(scene, out=out, resume=True, **kw)
+    for k in ("t", "crack_tip", "strain_energy", "external_work"):
+        np.testing.assert_array_equal(resumed.series[k], whole.series[k])
+    np.testing.assert_array_equal(resumed.snapshots["u"], whole.snapshots["u"])
+    back = pdjax.read_results(out)
+    assert back.attrs["status"] == "complete"
+    np.testing.assert_array_equal(back.snapshots["u"], whole.snapshots["u"])
+    # a finished run is not recomputed
+    monkeypatch.setattr(sim, "_advance", None)
+    again = pdjax.simulate(scene, out=out, resume=True, **kw)
+    np.testing.assert_array_equal(again.series["t"], whole.series["t"])
+    with pytest.raises(ValueError, match="other settings"):
+        pdjax.simulate(scene, out=out, resume=True, **{**kw, "dt": 0.04e-6})

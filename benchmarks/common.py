@@ -1,0 +1,35 @@
+"""Shared helpers of the benchmark scripts: machine description and subprocess runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+
+
+def machine() -> dict:
+    """CPU model, core count and the JAX device, for the tables."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import jax
+    return {"cpu": cpu, "cores": os.cpu_count(), "device": str(jax.devices()[0].device_kind),
+            "jax": jax.__version__, "python": platform.python_version()}
+
+
+def run_child(module: str, args: dict, timeout: float = 3600) -> dict:
+    """Run ``python -m module`` with JSON ``args`` in a fresh process (clean peak memory);
+    the child prints one JSON line last."""
+    out = subprocess.run([sys.executable, "-m", module, json.dumps(args)], capture_output=True,
+                         text=True, timeout=timeout, cwd=os.path.dirname(os.path.dirname(__file__)))
+    if out.returncode != 0:
+        return {"error": out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed", **args}
+    return json.loads(out.stdout.strip().splitlines()[-1])
