@@ -43,6 +43,40 @@ def _sen_parser(sub):
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _study_parser(sub):
+    p = sub.add_parser("study", help="the paper's study: the single edge notch at three horizons",
+                       description="Run (or resume) the SEN problem at each horizon, one HDF5 file per "
+                                   "horizon in --out-dir, then print the hypothesis table. Running the "
+                                   "same command again continues an interrupted study.")
+    p.add_argument("what", choices=["horizons"], help="the study to run")
+    p.add_argument("--horizons", default="2.5e-3,1.25e-3,0.625e-3", help="comma-separated horizons, m")
+    p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"])
+    p.add_argument("--m", type=float, default=4)
+    p.add_argument("--dt", type=float, default=0.05e-6, help="time step, s (default 5e-8; paper 2e-8)")
+    p.add_argument("--t-end", type=float, default=560e-6)
+    p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--full-domain", action="store_true", help="integrate the whole plate, not the mirrored half")
+    p.add_argument("--out-dir", default="study", help="folder of the results (default study/)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+
+
+def run_study_cli(args) -> int:
+    from pdjax.study import run_study
+
+    horizons = [float(x) for x in args.horizons.split(",") if x.strip()]
+    summary = run_study(horizons, preset=args.preset, out_dir=args.out_dir, dt=args.dt,
+                        t_end=args.t_end, symmetric=not args.full_domain, precision=args.precision,
+                        m=args.m, progress=not args.quiet)
+    from pdjax.hypotheses import format_table
+    print(format_table(summary))
+    if not args.no_plots:
+        from pdjax.plotting import plot_study
+        for path in plot_study(args.out_dir):
+            print(f"wrote {path}")
+    return 0
+
+
 def run_sen(args) -> int:
     import pdjax
     from pdjax.plotting import plot_run
@@ -105,10 +139,13 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _sen_parser(sub)
     _calibrate_parser(sub)
+    _study_parser(sub)
     args = parser.parse_args(argv)
     try:
         if args.command == "sen":
             return run_sen(args)
+        if args.command == "study":
+            return run_study_cli(args)
         if args.command == "calibrate":
             return run_calibrate(args)
     except ValueError as err:

@@ -32,3 +32,7 @@ def plot_run(result, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def plot_study(out_dir) -> list:
+    return []
