@@ -25,6 +25,13 @@ def machine() -> dict:
             "jax": jax.__version__, "python": platform.python_version()}
 
 
+def cpu_seconds() -> float:
+    """User + system CPU time of this process, s."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def run_child(module: str, args: dict, timeout: float = 3600) -> dict:
     """Run ``python -m module`` with JSON ``args`` in a fresh process (clean peak memory);
     the child prints one JSON line last."""
