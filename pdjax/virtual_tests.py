@@ -39,10 +39,14 @@ The count ``dy`` holds for any horizontal line between rows, wherever it lies be
 them (a line through a row of nodes would be ambiguous).  Continuum limit:
 ``Gc = 4 c M / pi`` (paper eq. 3.2).
 
-Both sums are independent of the grid spacing ``h`` at fixed ``m = eps / h`` (``w_d / h^2``
-and ``w_d / h`` are ``h``-free once multiplied by ``r_d`` and ``1``: see
-``lattice_factors``), so the calibrated ``(c, beta)`` depends on ``m``, the influence
-function and ``k`` only, not on the horizon.
+(``2 w_d``: both ordered pairs of a crossing bond.)
+
+Both tests are free of the grid spacing ``h`` at fixed ``m = eps / h``: ``w_d`` is
+``J h^4 Vbar / (m^3 h^3 pi)``, proportional to ``h``; the elastic sum carries
+``w_d / h^2`` times ``g''(0) r_d = 2 c beta |d| h`` and the fracture sum ``w_d dy / h``.
+So ``E_lattice = f_E(m) c beta`` and ``Gc_lattice = f_G(m, k) c`` (``lattice_factors``),
+and the calibrated ``(c, beta)`` depends on ``m``, the influence function and ``k`` only,
+not on the horizon.  ``wave.py`` measures the same moduli through the time stepper.
 """
 
 from __future__ import annotations

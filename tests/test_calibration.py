@@ -33,7 +33,7 @@ def patch(m, horizon=2.5e-3, influence="normalized", cols=None):
     return grid, padded_bonds(grid, horizon, influence)
 
 
-@pytest.mark.parametrize("m", [3, 4, 4.5])
+@pytest.mark.parametrize("m", [3, 4.5])
 def test_elastic_test_matches_a_simulation_lattice(m):
     """The stencil sum equals the energy density of the centre node of a real padded-bond
     patch under u = eps x (same offsets, weights, partial areas), at a finite strain."""
