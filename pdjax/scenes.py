@@ -7,8 +7,9 @@ Material: ``rho = 1200``, ``E = 3.24 GPa``, ``Gc = 500 J/m^2``, ``nu = 1/4``.
 
 Presets of the potential constants:
 
-* ``"calibrated"`` (default): constants that give ``E`` and ``Gc`` for the model as
-  written (``beta = 2 lambda/(c M)``), the paper's stated material;
+* ``"calibrated"`` (default): constants fitted (``pdjax.calibrate``) so that virtual tests on
+  the simulated lattice (m, influence, partial areas) give ``E`` and ``Gc``: the paper's
+  stated material.  At m = 4: c = 411.96, beta = 6.4474e6 for E = 3.24 GPa, Gc = 500;
 * ``"paper"``: the published ``c = 392.7``, ``beta = 1.3201e7`` (``E_eff`` about 2 E).
 """
 
