@@ -5,7 +5,8 @@ Layout (also in the README)::
     /                    attributes: horizon, m, h, dt, t_end, save_every, rho, E, Gc, c,
                          beta, influence, failure, k, preset, precision, layout, kernel,
                          f0, ramp_time, notch_length, n_nodes, n_bonds, pdjax_version,
-                         status ("running", "complete" or the error that stopped the run)
+                         status ("running", "complete" or the error that stopped the run),
+                         wall_s (wall time of the run, s, summed over resumed parts)
     /mesh/positions      (N, 2) float64, m
     /mesh/volumes        (N,)   float64, m^2
     /series/<name>       (F,)   one value per save: t (s), step, crack_tip (m),

@@ -89,6 +89,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         ValueError: bad input, before anything is compiled.
         SimulationError: NaN/Inf or energy blow-up; the file keeps the frames before it.
     """
+    t_start = time.perf_counter()
     _positive("t_end", t_end)
     _positive("save_every", save_every)
     dt = resolve_time_step(scene, dt)
@@ -183,6 +184,8 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         if bar is not None:
             bar.close()
         if writer is not None:
+            spent = time.perf_counter() - t_start
+            writer.file.attrs["wall_s"] = spent + (float(writer.file.attrs.get("wall_s", 0.0)) if done else 0.0)
             writer.close(status)
         result.series = {k: np.asarray(v) for k, v in result.series.items()}
         result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
