@@ -18,8 +18,11 @@ symmetry, mesh ratio m) and is compared with the reference:
 Run time is the CPU time of the process (user + system, both cores), which a shared
 machine's load disturbs far less than wall time; wall time is recorded too.
 
-    python -m benchmarks.accuracy            # all configurations (about an hour on 2 cores)
+    python -m benchmarks.accuracy            # all but the three costliest configurations
+    python -m benchmarks.accuracy --all      # also m = 6, the full domain at dt = 0.02 us, grad kernel
     python -m benchmarks.accuracy --quick    # time steps and precision only
+
+Finished runs are cached in benchmarks/results/accuracy/ and reused (``--rerun`` redoes them).
 
 Writes benchmarks/results/accuracy.json, benchmarks/results/accuracy_pareto.png and prints a
 Markdown table; per-run data lie in benchmarks/results/accuracy/ (not committed).
@@ -47,15 +50,17 @@ CONFIGS = [
     dict(name="f32 dt=0.02", precision="float32"),
     dict(name="f32 dt=0.05", precision="float32", dt=0.05e-6),
     dict(name="f32 dt=0.1", precision="float32", dt=0.1e-6),
-    dict(name="full dt=0.02", symmetric=False),
     dict(name="full dt=0.05", symmetric=False, dt=0.05e-6),
     dict(name="full f32 dt=0.05", symmetric=False, precision="float32", dt=0.05e-6),
-    dict(name="grad-kernel dt=0.05", kernel="grad", dt=0.05e-6),
     dict(name="m=2 dt=0.05", m=2, dt=0.05e-6),
     dict(name="m=3 dt=0.05", m=3, dt=0.05e-6),
+    # the costliest; run with --all
     dict(name="m=6 dt=0.05", m=6, dt=0.05e-6),
+    dict(name="full dt=0.02", symmetric=False),
+    dict(name="grad-kernel dt=0.05", kernel="grad", dt=0.05e-6),
 ]
 QUICK = {"dt=0.05", "dt=0.1", "dt=0.2", "f32 dt=0.02", "f32 dt=0.05"}
+COSTLY = {"m=6 dt=0.05", "full dt=0.02", "grad-kernel dt=0.05"}
 TIMES = (460e-6, 520e-6)
 
 
@@ -121,7 +126,8 @@ def errors(ref, run) -> dict:
 def main(argv) -> None:
     from benchmarks.common import machine, run_child
 
-    chosen = [c for c in CONFIGS if "--quick" not in argv or c["name"] in QUICK]
+    chosen = [c for c in CONFIGS if ("--quick" not in argv or c["name"] in QUICK)
+              and ("--all" in argv or c["name"] not in COSTLY)]
     rows = []
     for cfg in [REFERENCE] + [{**REFERENCE, **c} for c in chosen]:
         path = os.path.join(RUNS, cfg["name"].replace(" ", "_") + ".npz")
