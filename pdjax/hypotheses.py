@@ -12,7 +12,9 @@ softened nodes with ``|x2| < eps``, saved every ``save_every`` in ``series/crack
 broken bonds included), saved with the fields in ``snapshots/softening``.  A run of the
 mirrored half (``symmetric``) holds the upper half ``x2 > 0``; it is mirrored to the full
 body (``u1`` even, ``u2`` odd, ``SZ`` even) before anything is measured.  A quantity asked
-for at time ``t`` uses the save nearest to ``t`` and reports the time it used (``t_used``).
+for at time ``t`` uses the save nearest to ``t`` and reports the time it used (``t_used``);
+a comparison of two runs uses the snapshot time common to both that is nearest to ``t``
+(``pair_time``), so both fields are taken at the same time.
 
 Per horizon:
 
@@ -28,7 +30,9 @@ Per horizon:
   ``beta``, ``m``; about 2 E for the "paper" preset), or the attribute ``E`` where the
   virtual test is not available (``E_source`` says which).
 * ``initiation``: the time at which ``l(t)`` first reaches ``l0 + INITIATION_ADVANCE h``
-  (``2 h``), linearly interpolated between the two saves around the crossing.
+  (``2 h``), linearly interpolated between the two saves around the crossing;
+  ``initiation_eps`` the same for an advance of one horizon ``eps`` (the tip creeps by a
+  few ``h`` at the notch before it runs).
 * ``thickness``: mean over the grid columns with ``l0 + eps <= x1 <= l(t) - eps`` (behind
   the tip, one horizon away from notch and tip) of the full-body ``x2``-extent of the run
   of ``SZ`` cells that contains the crack line: ``(n_up + n_down) h`` with ``n_up`` the
@@ -53,7 +57,10 @@ Per horizon:
 Per pair ``eps1 < eps2`` (all pairs):
 
 * ``nesting`` (``SZ(eps1) subset SZ(eps2)``, paper Fig. "softzoneoverlap"): the fraction
-  of ``SZ(eps1)`` nodes whose containing ``eps2``-grid cell holds an ``SZ(eps2)`` node.
+  of ``SZ(eps1)`` nodes whose containing ``eps2``-grid cell holds an ``SZ(eps2)`` node;
+  ``fraction_material`` the same among the ``SZ(eps1)`` nodes whose ``eps2`` cell holds a
+  node at all (the notches, ``2 eps`` wide, differ: near the corners ``SZ(eps1)`` can lie
+  in the coarser notch).
 * ``tip_ahead`` (the larger horizon's tip ahead): over the saves common to both runs at
   which at least one tip has left the notch (``max(l1, l2) > l0``), the fraction where
   ``l1 <= l2 + h2/2`` (the finer tip is not beyond the cell of the coarser tip), and the
@@ -441,22 +448,28 @@ def separation_line(img: FieldImage, x_from: float, x_to: float) -> dict:
             "n_columns": int(ok.sum())}
 
 
-def nesting_fraction(fine: FieldImage, coarse: FieldImage) -> tuple[float | None, int]:
+def nesting_fraction(fine: FieldImage, coarse: FieldImage) -> dict:
     """Fraction of the fine ``SZ`` nodes whose containing coarse cell is in the coarse ``SZ``.
 
     Returns:
-        ``(fraction, number of fine SZ nodes)``; fraction None if the fine ``SZ`` is empty.
+        ``{"fraction", "n": fine SZ nodes, "fraction_material": the same among the fine SZ
+        nodes whose coarse cell holds a node, "n_material"}``; fractions None where the
+        count is 0.  The notch is ``2 eps`` wide, so near its corners a fine ``SZ`` node can
+        lie in the coarse notch, where the coarse model has no material.
     """
     I, J = np.nonzero(fine.soft == 1)
     if len(I) == 0:
-        return None, 0
+        return {"fraction": None, "n": 0, "fraction_material": None, "n_material": 0}
     pts = np.stack([fine.xs[I], fine.ys[J]], axis=1)
     i, j = cell_indices(pts, coarse.h, coarse.x0, coarse.y0)
     nx, ny = coarse.soft.shape
     ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-    inside = np.zeros(len(I), bool)
-    inside[ok] = coarse.soft[i[ok], j[ok]] == 1
-    return float(inside.mean()), int(len(I))
+    state = np.full(len(I), -1, np.int8)
+    state[ok] = coarse.soft[i[ok], j[ok]]
+    inside, material = state == 1, state >= 0
+    return {"fraction": float(inside.mean()), "n": int(len(I)),
+            "fraction_material": float(inside.sum() / material.sum()) if material.any() else None,
+            "n_material": int(material.sum())}
 
 
 def tip_ahead(t1, tip1, t2, tip2, h2: float, l0: float) -> dict:
@@ -564,7 +577,8 @@ def summarize_run(run: Run, times=TIMES, window: float = SPEED_WINDOW,
            "c_R": waves["c_R"], "c_s": waves["c_s"], "c_l": waves["c_l"],
            "c_R_attr_E": rayleigh_speed(float(a["E"]), float(a["rho"]))["c_R"],
            "speed_window": window, "initiation_advance": advance * h,
-           "initiation_time": initiation_time(ts, tips, l0, advance * h) if len(ts) else None}
+           "initiation_time": initiation_time(ts, tips, l0, advance * h) if len(ts) else None,
+           "initiation_time_eps": initiation_time(ts, tips, l0, eps) if len(ts) else None}
     tc, V = crack_speed(ts, tips, window) if len(ts) > 1 else (np.zeros(0), np.zeros(0))
     out["speed"] = {"t": tc.tolist(), "V": V.tolist()}
     if len(V):
@@ -595,6 +609,21 @@ def summarize_run(run: Run, times=TIMES, window: float = SPEED_WINDOW,
                        face_opening_mean=face["opening_mean"])
         out["at"][_key(t)] = row
     return out
+
+
+def pair_time(fine: Run, coarse: Run, t: float) -> tuple[float, float] | None:
+    """Snapshot times ``(t_fine, t_coarse)`` at which to compare two runs asked at ``t``.
+
+    The snapshot time common to both runs (to 1 ns) nearest to ``t``; without a common
+    one, each run's nearest.  None if a run has no snapshot."""
+    a, b = np.asarray(fine.snapshot_t, float), np.asarray(coarse.snapshot_t, float)
+    if len(a) == 0 or len(b) == 0:
+        return None
+    common = a[np.min(np.abs(a[:, None] - b[None, :]), axis=1) <= 1e-9]
+    if len(common):
+        tc = float(common[np.argmin(np.abs(common - t))])
+        return tc, tc
+    return float(a[np.argmin(np.abs(a - t))]), float(b[np.argmin(np.abs(b - t))])
 
 
 def summarize(files, times=TIMES, window: float = SPEED_WINDOW, advance: float = INITIATION_ADVANCE) -> dict:
@@ -628,17 +657,21 @@ def summarize(files, times=TIMES, window: float = SPEED_WINDOW, advance: float =
             images[(idx, t)] = runs[idx].image(t)
         return images[(idx, t)]
 
+    def pair_images(fine, coarse, t):
+        tp = pair_time(runs[fine], runs[coarse], t)
+        return (None, None) if tp is None else (image(fine, tp[0]), image(coarse, tp[1]))
+
     for a in range(len(runs)):          # coarse
         for b in range(a + 1, len(runs)):  # fine
             co, fi = runs[a], runs[b]
             pair = {"eps_fine": fi.horizon, "eps_coarse": co.horizon, "nesting": {}}
             for t in times:
-                imf, imc = image(b, t), image(a, t)
+                imf, imc = pair_images(b, a, t)
                 if imf is None or imc is None:
-                    pair["nesting"][_key(t)] = {"fraction": None, "n": 0, "t_used_fine": None, "t_used_coarse": None}
+                    pair["nesting"][_key(t)] = {"fraction": None, "n": 0, "fraction_material": None, "n_material": 0,
+                                                "t_used_fine": None, "t_used_coarse": None}
                     continue
-                frac, n = nesting_fraction(imf, imc)
-                pair["nesting"][_key(t)] = {"fraction": frac, "n": n, "t_used_fine": imf.t, "t_used_coarse": imc.t}
+                pair["nesting"][_key(t)] = {**nesting_fraction(imf, imc), "t_used_fine": imf.t, "t_used_coarse": imc.t}
             pair["tip_ahead"] = tip_ahead(fi.series.get("t", []), fi.series.get("crack_tip", []),
                                           co.series.get("t", []), co.series.get("crack_tip", []),
                                           co.h, min(fi.notch_length, co.notch_length))
@@ -649,7 +682,7 @@ def summarize(files, times=TIMES, window: float = SPEED_WINDOW, advance: float =
         co, fi = runs[a], runs[a + 1]
         entry = {"eps_fine": fi.horizon, "eps_coarse": co.horizon, "distance": {}}
         for t in times:
-            imf, imc = image(a + 1, t), image(a, t)
+            imf, imc = pair_images(a + 1, a, t)
             if imf is None or imc is None:
                 entry["distance"][_key(t)] = {"relative": None, "t_used_fine": None, "t_used_coarse": None}
                 continue
@@ -691,13 +724,13 @@ def format_table(summary: dict) -> str:
     out = []
     runs = summary.get("runs", [])
     head = (["eps (mm)", "status (t_last, us)"] + [f"tip {x} us (mm)" for x in tl]
-            + ["initiation (us)", "V_max (m/s) [t, us]", "c_R (m/s)", "V_max/c_R"])
+            + ["initiation 2h (us)", "tip at notch + eps (us)", "V_max (m/s) [t, us]", "c_R (m/s)", "V_max/c_R"])
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in runs:
         st = r["status"] if r["complete"] else f"{str(r['status'])[:24]}"
         row = [f"{r['horizon'] * 1e3:g}", f"{st} ({_fmt(r['t_last'], '{:.0f}', 1e6)})"]
         row += [_at(r["at"][k]["tip"], r["at"][k]["t_used_tip"], t, "{:.2f}", 1e3) for k, t in zip(keys, times)]
-        row += [_fmt(r["initiation_time"], "{:.0f}", 1e6),
+        row += [_fmt(r["initiation_time"], "{:.0f}", 1e6), _fmt(r.get("initiation_time_eps"), "{:.0f}", 1e6),
                 "-" if r["V_max"] is None else f"{r['V_max']:.0f} [{r['t_V_max'] * 1e6:.0f}]",
                 f"{r['c_R']:.0f}", _fmt(r["V_max_over_c_R"], "{:.2f}")]
         out.append("| " + " | ".join(row) + " |")
@@ -726,7 +759,7 @@ def format_table(summary: dict) -> str:
     pairs = summary.get("pairs", [])
     if pairs:
         dist = {(p["eps_fine"], p["eps_coarse"]): p for p in summary["convergence"]["pairs"]}
-        head = (["eps1 < eps2 (mm)"] + [f"SZ1 in SZ2 {x} us" for x in tl]
+        head = (["eps1 < eps2 (mm)"] + [f"SZ1 in SZ2 {x} us [outside notch2]" for x in tl]
                 + ["tip2 ahead (saves)", "largest violation (mm)"]
                 + [f"L2 rel. distance {x} us" for x in tl])
         out += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -736,7 +769,7 @@ def format_table(summary: dict) -> str:
                 n = p["nesting"][k]
                 tu = n["t_used_fine"] if n["t_used_fine"] is not None and abs(n["t_used_fine"] - t) > TIME_TOLERANCE \
                     else n["t_used_coarse"]
-                row.append(_at(n["fraction"], tu, t, "{:.3f}"))
+                row.append(_at(n["fraction"], tu, t, "{:.3f}") + f" [{_fmt(n.get('fraction_material'), '{:.3f}')}]")
             ta = p["tip_ahead"]
             row += ["-" if ta["fraction"] is None else f"{ta['fraction']:.3f} of {ta['n_saves']}",
                     _fmt(ta["largest_violation"], "{:.2f}", 1e3)]

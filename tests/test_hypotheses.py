@@ -154,15 +154,29 @@ def test_nesting_fraction_of_masks_with_a_known_overlap():
     coarse = image(cpos, cshape, h2, (cpos[:, 0] < 0.05) & (cpos[:, 1] < 4e-3))
     # fine SZ: x1 < 0.07, x2 < 4 mm; the part with x1 < 0.05 lies in the coarse SZ: 5/7.
     fine = image(fpos, fshape, h1, (fpos[:, 0] < 0.07) & (fpos[:, 1] < 4e-3))
-    frac, n = H.nesting_fraction(fine, coarse)
-    assert n == 2 * 70 * 4 and frac == pytest.approx(5 / 7, rel=1e-12)
-    frac, _ = H.nesting_fraction(coarse, coarse)
-    assert frac == 1.0
+    r = H.nesting_fraction(fine, coarse)
+    assert r["n"] == 2 * 70 * 4 and r["fraction"] == pytest.approx(5 / 7, rel=1e-12)
+    assert r["fraction_material"] == r["fraction"]  # every coarse cell holds a node
+    assert H.nesting_fraction(coarse, coarse)["fraction"] == 1.0
     # a fine SZ one fine row thicker than the coarse cells pokes out: the 5th fine row
     fine = image(fpos, fshape, h1, (fpos[:, 0] < 0.05) & (fpos[:, 1] < 5e-3))
-    assert H.nesting_fraction(fine, coarse)[0] == pytest.approx(4 / 5, rel=1e-12)
+    assert H.nesting_fraction(fine, coarse)["fraction"] == pytest.approx(4 / 5, rel=1e-12)
     empty = image(fpos, fshape, h1, np.zeros(len(fpos), bool))
-    assert H.nesting_fraction(empty, coarse) == (None, 0)
+    assert H.nesting_fraction(empty, coarse)["fraction"] is None
+
+
+def test_nesting_fraction_counts_fine_nodes_inside_the_coarse_notch_apart():
+    # notches of half-width 2 h1 (fine) and 2 h2 = 4 h1 (coarse), as eps1 < eps2 at fixed m
+    h1, h2, l0 = 1e-3, 2e-3, 0.02
+    fpos, fshape = grid_nodes(h1, hole=lambda X, Y: (X < l0) & (np.abs(Y) < 2 * h1))
+    cpos, cshape = grid_nodes(h2, hole=lambda X, Y: (X < l0) & (np.abs(Y) < 2 * h2))
+    coarse = image(cpos, cshape, h2, (cpos[:, 0] > l0) & (cpos[:, 0] < 0.03) & (cpos[:, 1] < 4e-3))
+    # fine SZ: around the notch corner, 10 columns x 4 rows ahead of it and 4 x 2 above it
+    fsz = ((fpos[:, 0] > l0) & (fpos[:, 0] < 0.03) & (fpos[:, 1] < 4e-3)) | \
+          ((fpos[:, 0] > l0 - 4e-3) & (fpos[:, 0] < l0) & (fpos[:, 1] < 4e-3))
+    r = H.nesting_fraction(image(fpos, fshape, h1, fsz), coarse)
+    assert r["n"] == 2 * (10 * 4 + 4 * 2) and r["n_material"] == 2 * 10 * 4
+    assert r["fraction"] == pytest.approx(40 / 48, rel=1e-12) and r["fraction_material"] == 1.0
 
 
 def test_opening_direction_counts_nodes_moving_away_from_the_line():
@@ -268,7 +282,7 @@ def synthetic_run(horizon, t_snap, tip_t0, V, status="complete", t_last=560e-6):
 
 
 def test_summarize_synthetic_study_with_a_missing_snapshot_and_an_incomplete_run():
-    coarse = synthetic_run(10e-3, (460e-6, 520e-6), 300e-6, 300.0)
+    coarse = synthetic_run(10e-3, (440e-6, 460e-6, 500e-6, 520e-6), 300e-6, 300.0)
     fine = synthetic_run(5e-3, (440e-6, 500e-6), 310e-6, 300.0, status="running", t_last=500e-6)
     s = H.summarize([fine, coarse])
     assert [r["horizon"] for r in s["runs"]] == [10e-3, 5e-3]
@@ -290,6 +304,9 @@ def test_summarize_synthetic_study_with_a_missing_snapshot_and_an_incomplete_run
             assert a["band_fraction"] == 1.0 and a["opening_fraction"] == 1.0
     pair = s["pairs"][0]
     assert pair["nesting"]["460us"]["fraction"] == 1.0
+    # the fine run has no 460 us snapshot: both compared at a common time (440 us)
+    assert pair["nesting"]["460us"]["t_used_fine"] == pair["nesting"]["460us"]["t_used_coarse"] == pytest.approx(440e-6)
+    assert rc["at"]["460us"]["t_used"] == pytest.approx(460e-6)
     assert pair["tip_ahead"]["fraction"] == 1.0
     table = H.format_table(s)
     assert "(used 440)" in table and "running" in table
