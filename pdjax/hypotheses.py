@@ -40,7 +40,7 @@ Per horizon:
   ``n_down`` the same downward (0 if that row is not softened).  Reported over ``eps``;
   the paper expects ``2 eps``.  ``column_measure`` is the mean count of all ``SZ`` nodes of
   those columns times ``h`` (equal to the thickness unless softening is detached from the
-  line).
+  line), also reported over ``eps``.
 * ``band_fraction`` (hypothesis 1: ``SZ`` lies in ``|x2| < eps``): the fraction of the
   ``SZ`` nodes with ``|x2| < eps``.
 * ``opening`` (hypothesis 3, first part): among the nodes of the two rows adjacent to the
@@ -72,8 +72,10 @@ Per pair of successive horizons (convergence in ``eps``):
   the finer field to the coarser grid (mean of the ``r x r`` fine nodes of each coarse
   cell, ``r = h2 / h1``), ``||f||^2 = sum h2^2 |f|^2`` over the coarse cells where the
   coarse node and all ``r^2`` fine nodes exist (full body).
-* ``rate``: for two successive distances ``d_a`` (coarser pair) and ``d_b``,
-  ``log(d_a / d_b) / log(eps_a / eps_b)`` (``log2(d_a / d_b)`` for halved horizons).
+* ``rate``: for two successive distances ``d_a`` (coarser pair) and ``d_b``, with
+  ``eps_a``, ``eps_b`` the finer horizons of the two pairs,
+  ``log(d_a / d_b) / log(eps_a / eps_b)`` (``log2(d_a / d_b)`` for halved horizons): the
+  observed order ``p`` of ``||u(eps) - u(eps/2)|| ~ eps^p``.
 
 Hypothesis 2 (``SZ = F``) is not measured: the files hold the softening zone but not the
 set of nodes with a failed bond.
@@ -593,6 +595,7 @@ def summarize_run(run: Run, times=TIMES, window: float = SPEED_WINDOW,
         img = run.image(t)
         if img is None or tip is None:
             row.update(t_used=None, thickness=None, thickness_over_eps=None, column_measure=None,
+                       column_measure_over_eps=None,
                        n_columns=0, band_fraction=None, opening_fraction=None, opening_n=0, opening_mean=None,
                        face_x2_over_eps=None, face_opening_mean=None)
         else:
@@ -603,6 +606,7 @@ def summarize_run(run: Run, times=TIMES, window: float = SPEED_WINDOW,
             row.update(t_used=img.t, tip_at_snapshot=tip_img, thickness=th["thickness"],
                        thickness_over_eps=None if th["thickness"] is None else th["thickness"] / eps,
                        column_measure=th["column_measure"], n_columns=th["n_columns"],
+                       column_measure_over_eps=None if th["column_measure"] is None else th["column_measure"] / eps,
                        band_fraction=band_fraction(img, eps), opening_fraction=op["fraction"],
                        opening_n=op["n"], opening_mean=op["opening_mean"],
                        face_x2_over_eps=None if face["x2_abs_mean"] is None else face["x2_abs_mean"] / eps,
@@ -735,6 +739,7 @@ def format_table(summary: dict) -> str:
                 f"{r['c_R']:.0f}", _fmt(r["V_max_over_c_R"], "{:.2f}")]
         out.append("| " + " | ".join(row) + " |")
     cols = (("thickness_over_eps", "SZ thickness/eps", "{:.2f}", 1.0),
+            ("column_measure_over_eps", "SZ nodes per column x h/eps", "{:.2f}", 1.0),
             ("band_fraction", "SZ in abs(x2)<eps", "{:.3f}", 1.0),
             ("opening_fraction", "u2 away", "{:.3f}", 1.0),
             ("opening_mean", "opening on x2=0 (um)", "{:.3g}", 1e6),
@@ -749,7 +754,7 @@ def format_table(summary: dict) -> str:
                 tu = f"{t * 1e6:g}"
                 if a["t_used"] is not None and abs(a["t_used"] - t) > TIME_TOLERANCE:
                     tu += f" (used {a['t_used'] * 1e6:.0f})"
-                row = [f"{r['horizon'] * 1e3:g}", tu] + [_fmt(a[c[0]], c[2], c[3]) for c in cols]
+                row = [f"{r['horizon'] * 1e3:g}", tu] + [_fmt(a.get(c[0]), c[2], c[3]) for c in cols]
                 out.append("| " + " | ".join(row) + " |")
     if summary.get("runs"):
         srcs = sorted({r["E_source"] for r in summary["runs"]})
