@@ -36,6 +36,8 @@ def _sen_parser(sub):
     p.add_argument("--k", type=float, default=10.0, help="failure threshold factor (default 10)")
     p.add_argument("--layout", default="stencil", choices=["stencil", "padded"])
     p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--notch", default="rectangle", choices=["rectangle", "slit"],
+                   help="rectangle: width 2 eps, nodes removed (paper); slit: a pre-crack line")
     p.add_argument("--symmetric", action="store_true",
                    help="integrate the upper half only, mirrored across x2 = 0 (about 2x faster)")
     p.add_argument("--out", default="sen.h5", help="results file (default sen.h5)")
@@ -56,6 +58,7 @@ def _study_parser(sub):
     p.add_argument("--t-end", type=float, default=560e-6)
     p.add_argument("--precision", default="float64", choices=["float64", "float32"])
     p.add_argument("--full-domain", action="store_true", help="integrate the whole plate, not the mirrored half")
+    p.add_argument("--notch", default="rectangle", choices=["rectangle", "slit"])
     p.add_argument("--out-dir", default="study", help="folder of the results (default study/)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true")
@@ -67,7 +70,7 @@ def run_study_cli(args) -> int:
     horizons = [float(x) for x in args.horizons.split(",") if x.strip()]
     summary = run_study(horizons, preset=args.preset, out_dir=args.out_dir, dt=args.dt,
                         t_end=args.t_end, symmetric=not args.full_domain, precision=args.precision,
-                        m=args.m, progress=not args.quiet)
+                        m=args.m, progress=not args.quiet, notch=args.notch)
     from pdjax.hypotheses import format_table
     print(format_table(summary))
     if not args.no_plots:
@@ -86,7 +89,7 @@ def run_sen(args) -> int:
     scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
                       c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
                       failure=args.failure == "on", k=args.k, layout=args.layout,
-                      precision=args.precision, symmetric=args.symmetric)
+                      precision=args.precision, symmetric=args.symmetric, notch=args.notch)
     print(f"pdjax sen: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds, "
           f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
           f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)

@@ -53,6 +53,28 @@ class Notch:
 
 
 @dataclass(frozen=True)
+class Slit:
+    """A pre-crack along the line ``x2 = y`` for ``x0 < x1 < x1_end`` (m): no node is removed;
+    bonds whose segment crosses it are dropped (NLMech's pre-cracks)."""
+
+    x0: float
+    x1: float
+    y: float = 0.0
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(p)[:-1], bool)
+
+    def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, float)
+        q = np.asarray(q, float)
+        py, qy = p[..., 1] - self.y, q[..., 1] - self.y
+        across = (py * qy) < 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = p[..., 0] + (-py) / (qy - py) * (q[..., 0] - p[..., 0])
+        return across & (xc > self.x0) & (xc < self.x1)
+
+
+@dataclass(frozen=True)
 class Grid:
     """A uniform grid of ``nx * ny`` cells of side ``h`` with lower-left corner ``(x0, y0)``,
     and the mask of cells that hold a node (cells inside a notch hold none)."""

@@ -22,7 +22,7 @@ import numpy as np
 
 from . import __version__
 from .bonds import padded_bonds
-from .geometry import Notch, rectangle_grid
+from .geometry import Notch, Slit, rectangle_grid
 from .loading import Loading
 from .material import INFLUENCES, Material, continuum_constants
 from .scene import Model, Scene
@@ -57,7 +57,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         c: float | None = None, beta: float | None = None,
         f0: float = 1e10, ramp_time: float = 350e-6, notch_length: float = 0.025,
         width: float = 0.1, height: float = 0.3, layout: str = "stencil",
-        kernel: str | None = None, precision: str = "float64", symmetric: bool = False) -> Scene:
+        kernel: str | None = None, precision: str = "float64", symmetric: bool = False,
+        notch: str = "rectangle") -> Scene:
     """Build the single-edge-notch scene.
 
     Args:
@@ -71,6 +72,9 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         layout: ``"stencil"`` (grid shifts) or ``"padded"`` (neighbour table).
         kernel: ``"fused"`` or ``"grad"``; default fused for the stencil layout.
         precision: ``"float64"`` or ``"float32"``.
+        notch: ``"rectangle"`` (the paper's notch of width ``2 eps``, its nodes removed) or
+            ``"slit"`` (a pre-crack line on ``x2 = 0``: only the bonds crossing it removed, as
+            NLMech models pre-cracks).
         symmetric: integrate the upper half only, mirrored across ``x2 = 0`` (``u1`` even,
             ``u2`` odd); stencil layout only.  Positions and fields are the upper half's;
             energies in the diagnostics are the whole body's.
@@ -102,17 +106,19 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
     if symmetric and layout != "stencil":
         raise ValueError("symmetric=True needs the stencil layout")
+    if notch not in ("rectangle", "slit"):
+        raise ValueError(f"unknown notch {notch!r}; choose 'rectangle' or 'slit'")
     if notch_length >= width:
         raise ValueError("the notch must be shorter than the plate")
 
     h = horizon / m
     dtype = jnp.float64 if precision == "float64" else jnp.float32
-    notch = Notch(-1.0, notch_length, -horizon, horizon)
-    grid = rectangle_grid(width, height, h, 0.0, -height / 2, notches=(notch,))
+    cut = Notch(-1.0, notch_length, -horizon, horizon) if notch == "rectangle" else Slit(-1.0, notch_length)
+    grid = rectangle_grid(width, height, h, 0.0, -height / 2, notches=(cut,))
     if layout == "stencil":
-        bonds = stencil_bonds(grid, horizon, influence, (notch,), dtype, mirror=symmetric)
+        bonds = stencil_bonds(grid, horizon, influence, (cut,), dtype, mirror=symmetric)
     else:
-        bonds = padded_bonds(grid, horizon, influence, (notch,), dtype)
+        bonds = padded_bonds(grid, horizon, influence, (cut,), dtype)
 
     c0, beta0 = preset_constants(preset, E, Gc, influence, horizon, m)
     c = c0 if c is None else c
@@ -136,7 +142,7 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     model = Model(bonds, material, loading, bool(failure), float(k), kernel, float(notch_length))
     meta = {"scene": "sen", "horizon": float(horizon), "m": float(m), "h": float(h),
             "E": float(E), "Gc": float(Gc), "influence": influence, "preset": preset,
-            "layout": layout, "precision": precision, "notch_length": float(notch_length),
+            "layout": layout, "precision": precision, "notch_length": float(notch_length), "notch": notch,
             "width": float(width), "height": float(height), "origin": (0.0, -height / 2),
             "grid_shape": (grid.nx, grid.ny), "n_nodes": len(positions), "symmetric": bool(symmetric),
             "n_bonds": bonds.n_bonds, "pdjax_version": __version__}

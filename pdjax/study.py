@@ -27,7 +27,7 @@ def run_file(out_dir: str, horizon: float) -> str:
 def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str = "study",
               dt: float = 0.05e-6, t_end: float = 560e-6, save_every: float = 10e-6,
               snapshot_every: int = 2, symmetric: bool = True, precision: str = "float64",
-              m: float = 4, progress: bool = True, log=print) -> dict:
+              m: float = 4, progress: bool = True, log=print, notch: str = "rectangle") -> dict:
     """Run (or resume) the SEN problem at each horizon, then summarise.
 
     Returns:
@@ -40,7 +40,8 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
     files, walls = [], {}
     for eps in horizons:
         path = run_file(out_dir, eps)
-        scene = pdjax.sen(horizon=eps, m=m, preset=preset, precision=precision, symmetric=symmetric)
+        scene = pdjax.sen(horizon=eps, m=m, preset=preset, precision=precision, symmetric=symmetric,
+                          notch=notch)
         log(f"eps = {eps * 1e3:g} mm: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds -> {path}")
         t0 = time.perf_counter()
         pdjax.simulate(scene, t_end=t_end, dt=dt, save_every=save_every, out=path,

@@ -85,3 +85,23 @@ def test_presets():
     assert float(pap.material.beta) == pytest.approx(1.3201e7)
     assert float(cal.material.beta) == pytest.approx(float(pap.material.beta) / 2, rel=0.05)
     assert float(small_sen(c=100.0).material.c) == 100.0
+
+
+def test_slit_notch_removes_only_crossing_bonds():
+    slit = small_sen(notch="slit", layout="padded")
+    x = slit.positions
+    nx, ny = slit.meta["grid_shape"]
+    assert slit.n_nodes == nx * ny
+    b = slit.model.bonds
+    nbr, valid = np.asarray(b.neighbours), np.asarray(b.valid)
+    i, k = np.nonzero(valid)
+    p, q = x[i], x[nbr[i, k]]
+    across = (p[:, 1] * q[:, 1]) < 0
+    xc = p[:, 0] - p[:, 1] / (q[:, 1] - p[:, 1]) * (q[:, 0] - p[:, 0])
+    assert not np.any(across & (xc < 0.025))
+    assert np.any(across & (xc > 0.025))  # bonds ahead of the slit tip stay
+    full = small_sen(notch="slit", notch_length=1e-6, layout="padded")
+    assert full.meta["n_bonds"] > slit.meta["n_bonds"]
+    mirrored = small_sen(notch="slit", symmetric=True)
+    u = np.random.default_rng(0).normal(size=(mirrored.n_nodes, 2)) * 1e-6
+    assert np.isfinite(float(mirrored.energy(u)))
