@@ -25,7 +25,8 @@ from .energy import energy_from_strain, softened_bonds
 
 
 def frame(model, state, dt, snapshot: bool = True) -> dict:
-    """Series values (scalars) and, with ``snapshot``, node fields ``u``, ``v``, ``softening``."""
+    """Series values (scalars) and, with ``snapshot``, node fields ``u``, ``v``, ``softening``
+    and ``failed`` (the failure set ``F(t)``: nodes with a bond broken at ``|S| > k S_c``)."""
     bonds, mat = model.bonds, model.material
     S = bonds.bond_strain(state.u)
     soft = softened_bonds(S, bonds, mat, state.alive)
@@ -62,4 +63,6 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
         out["u"] = bonds.from_state(state.u)
         out["v"] = bonds.from_state(state.v)
         out["softening"] = bonds.node_values(soft_node)
+        failed_node = bonds.node_any(bonds.valid & ~state.alive) if state.alive is not None else jnp.zeros_like(soft_node)
+        out["failed"] = bonds.node_values(failed_node)
     return out

@@ -17,6 +17,7 @@ Layout (also in the README)::
     /snapshots/u         (S, N, 2) m
     /snapshots/v         (S, N, 2) m/s
     /snapshots/softening (S, N) bool
+    /snapshots/failed    (S, N) bool: nodes with a broken bond (the failure set F)
     /checkpoint/*        the stepper state after the last checkpointed frame (u, v, a,
                          alive, u_lo, step, work, frame), for ``simulate(..., resume=True)``
 
@@ -33,7 +34,7 @@ import numpy as np
 
 SERIES = ("t", "step", "crack_tip", "centreline_tip", "kinetic_energy", "strain_energy", "fracture_energy",
           "external_work", "energy_residual", "failed_bonds", "softened_nodes")
-SNAPSHOTS = ("u", "v", "softening")
+SNAPSHOTS = ("u", "v", "softening", "failed")
 
 
 @dataclass
@@ -116,7 +117,8 @@ class ResultsWriter:
             self._append(self.snaps, "t", row["t"])
             self._append(self.snaps, "u", snapshot["u"], (self.n, 2), np.float64)
             self._append(self.snaps, "v", snapshot["v"], (self.n, 2), np.float64)
-            self._append(self.snaps, "softening", snapshot["softening"], (self.n,), bool)
+            for name in ("softening", "failed"):
+                self._append(self.snaps, name, snapshot[name], (self.n,), bool)
         self.file.flush()
 
     def checkpoint(self, state, frame: int) -> None:

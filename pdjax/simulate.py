@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import diagnostics
-from .io import Result, ResultsWriter, SERIES, check_writable, read_checkpoint, read_results
+from .io import SERIES, SNAPSHOTS, Result, ResultsWriter, check_writable, read_checkpoint, read_results
 from .stability import critical_time_step
 from .stepper import initial_state, rollout, step
 
@@ -105,7 +105,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     attrs = {**scene.attrs(), "dt": dt, "t_end": n_total * dt, "save_every": per_save * dt,
              "snapshot_every": snapshot_every}
     result = Result(attrs, scene.positions, scene.volumes,
-                    {k: [] for k in SERIES}, {"t": [], "u": [], "v": [], "softening": []})
+                    {k: [] for k in SERIES}, {"t": [], **{k: [] for k in SNAPSHOTS}})
     dt_arr = jnp.asarray(dt, jnp.asarray(model.material.c).dtype)
     state = initial_state(model) if state is None else state
     done = 0  # frames already computed (resume)
@@ -122,7 +122,8 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
             t_last = result.series["t"][-1]
             keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
             for k in result.snapshots:
-                result.snapshots[k] = list(np.asarray(previous.snapshots.get(k, []))[keep]) if keep.size else []
+                saved_k = previous.snapshots.get(k)
+                result.snapshots[k] = list(np.asarray(saved_k)[keep]) if saved_k is not None and keep.size else []
     if out is None:
         writer = None
     elif done:
@@ -136,7 +137,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
             result.series[k].append(row[k])
         snap = None
         if index % snapshot_every == 0 and "u" in frame:
-            snap = {k: np.asarray(frame[k]) for k in ("u", "v", "softening")}
+            snap = {k: np.asarray(frame[k]) for k in SNAPSHOTS}
             result.snapshots["t"].append(row["t"])
             for k, v in snap.items():
                 result.snapshots[k].append(v)
