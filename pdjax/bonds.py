@@ -54,6 +54,11 @@ class PaddedBonds(eqx.Module):
     def state_shape(self) -> tuple:
         return (self.neighbours.shape[0], 2)
 
+    @property
+    def energy_scale(self) -> float:
+        """Full-body energies over the integrated part's (1: the whole body)."""
+        return 1.0
+
     def to_state(self, u):
         return jnp.asarray(u)
 

@@ -42,7 +42,7 @@ def frame(model, state, dt, snapshot: bool = True) -> dict:
     else:
         failed = jnp.zeros((), jnp.int32)
         fracture = jnp.zeros((), strain.dtype)
-    scale = getattr(bonds, "energy_scale", 1.0)  # a mirrored half reports the full body
+    scale = bonds.energy_scale  # a mirrored half reports the whole body
     strain, kinetic, fracture = scale * strain, scale * kinetic, scale * fracture
     work = scale * state.work
     out = {

@@ -103,7 +103,3 @@ class Material(eqx.Module):
     def critical_strain(self, sqrt_r):
         """``S_c = r_c / sqrt(|y-x|)``, ``r_c = 1/sqrt(2 beta)`` (paper eq. 2.4)."""
         return 1.0 / (jnp.sqrt(2.0 * self.beta) * sqrt_r)
-
-    def pair_coefficient(self, r):
-        """``J(r/eps) / (eps^3 pi)``: the factor of ``g`` in ``|y-x| W(S)``."""
-        return influence_value(self.influence, r / self.horizon) / (self.horizon**3 * math.pi)

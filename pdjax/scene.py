@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import energy as _energy
+from .fused import fused_force
 from .loading import Loading
 from .material import Material
 
@@ -43,7 +44,6 @@ class Model(eqx.Module):
         """``L(u)`` in the state shape, N/m^3, with the configured kernel."""
         material = material or self.material
         if self.kernel == "fused":
-            from .fused import fused_force
             return fused_force(u, self.bonds, material, alive)
         return _energy.internal_force(u, self.bonds, material, alive)
 

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .energy import surviving_bonds
+from .fused import fused_force
 
 
 class State(eqx.Module):
@@ -104,7 +105,6 @@ def step(model, state: State, dt, material=None) -> State:
     t0, t1 = state.step * dt, n * dt
     alive = state.alive
     if model.failure and model.kernel == "fused":
-        from .fused import fused_force
         f, alive = fused_force(u, model.bonds, material, alive, k=model.k)
         a = (f + model.loading.body_force(t1)) / material.rho
     else:
