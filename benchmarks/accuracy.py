@@ -98,7 +98,9 @@ def sample(pos_from, u_from, h, pos_to):
 
 
 def errors(ref, run) -> dict:
-    d = np.abs(run["crack_tip"] - ref["crack_tip"])
+    # a dt that does not divide the save interval saves at other times: compare on the reference's
+    tip = np.interp(ref["t"], run["t"], run["crack_tip"])
+    d = np.abs(tip - ref["crack_tip"])
     growth = ref["crack_tip"][-1] - ref["crack_tip"][0]
 
     def initiation(x):
