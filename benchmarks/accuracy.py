@@ -19,7 +19,7 @@ Run time is the CPU time of the process (user + system, both cores), which a sha
 machine's load disturbs far less than wall time; wall time is recorded too.
 
     python -m benchmarks.accuracy            # all but the three costliest configurations
-    python -m benchmarks.accuracy --all      # also m = 6, the full domain at dt = 0.02 us, grad kernel
+    python -m benchmarks.accuracy --all      # also dt = 0.01 us, m = 6, the full domain at 0.02 us, grad kernel
     python -m benchmarks.accuracy --quick    # time steps and precision only
 
 Finished runs are cached in benchmarks/results/accuracy/ and reused (``--rerun`` redoes them).
@@ -46,21 +46,25 @@ CONFIGS = [
     dict(name="dt=0.05", dt=0.05e-6),
     dict(name="dt=0.1", dt=0.1e-6),
     dict(name="dt=0.2", dt=0.2e-6),
-    dict(name="dt=0.3", dt=0.3e-6),
+    dict(name="dt=0.25", dt=0.25e-6),
+    dict(name="dt=0.4", dt=0.4e-6),
     dict(name="f32 dt=0.02", precision="float32"),
     dict(name="f32 dt=0.05", precision="float32", dt=0.05e-6),
     dict(name="f32 dt=0.1", precision="float32", dt=0.1e-6),
+    dict(name="f32 dt=0.2", precision="float32", dt=0.2e-6),
+    dict(name="full dt=0.2", symmetric=False, dt=0.2e-6),
     dict(name="full dt=0.05", symmetric=False, dt=0.05e-6),
     dict(name="full f32 dt=0.05", symmetric=False, precision="float32", dt=0.05e-6),
-    dict(name="m=2 dt=0.05", m=2, dt=0.05e-6),
-    dict(name="m=3 dt=0.05", m=3, dt=0.05e-6),
+    dict(name="m=2 dt=0.2", m=2, dt=0.2e-6),
+    dict(name="m=3 dt=0.2", m=3, dt=0.2e-6),
     # the costliest; run with --all
-    dict(name="m=6 dt=0.05", m=6, dt=0.05e-6),
+    dict(name="m=6 dt=0.1", m=6, dt=0.1e-6),
+    dict(name="dt=0.01", dt=0.01e-6),
     dict(name="full dt=0.02", symmetric=False),
     dict(name="grad-kernel dt=0.05", kernel="grad", dt=0.05e-6),
 ]
-QUICK = {"dt=0.05", "dt=0.1", "dt=0.2", "f32 dt=0.02", "f32 dt=0.05"}
-COSTLY = {"m=6 dt=0.05", "full dt=0.02", "grad-kernel dt=0.05"}
+QUICK = {"dt=0.05", "dt=0.1", "dt=0.2", "f32 dt=0.02", "f32 dt=0.2"}
+COSTLY = {"m=6 dt=0.1", "dt=0.01", "full dt=0.02", "grad-kernel dt=0.05"}
 TIMES = (460e-6, 520e-6)
 
 

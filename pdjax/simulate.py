@@ -52,11 +52,21 @@ def _positive(name, value):
         raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
 
 
-def resolve_time_step(scene, dt, safety: float = 0.5) -> float:
-    """A validated ``dt`` (s): ``"auto"`` gives ``safety`` times the guaranteed-stable limit."""
+#: ``dt="auto"`` takes this fraction of the guaranteed-stable (Gershgorin) limit.  At
+#: eps = 2.5 mm, dt = 0.41 x that limit (0.2 us) gives the same crack-tip history as the
+#: paper's 0.02 us and a displacement within 3e-5 (benchmarks/accuracy.py).
+AUTO_SAFETY = 0.4
+
+
+def resolve_time_step(scene, dt, save_every: float | None = None, safety: float = AUTO_SAFETY) -> float:
+    """A validated ``dt`` (s).  ``"auto"`` gives ``safety`` times the guaranteed-stable limit,
+    rounded down so that a whole number of steps fills ``save_every``."""
     limit = critical_time_step(scene.model)
     if dt == "auto":
-        return safety * limit
+        dt = safety * limit
+        if save_every:
+            dt = save_every / math.ceil(save_every / dt * (1 - 1e-12))
+        return dt
     _positive("dt", dt)
     if dt > limit:
         raise ValueError(f"dt = {dt:.4g} s is above the stability limit {limit:.4g} s of this scene "
@@ -72,7 +82,8 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     Args:
         scene: a ``Scene`` (e.g. ``pdjax.sen()``).
         t_end: end time, s.
-        dt: time step, s, or ``"auto"``; refused above the stability limit.
+        dt: time step, s, or ``"auto"`` (``AUTO_SAFETY`` x the stability limit, a divisor of
+            ``save_every``); refused above the stability limit.
         save_every: interval between saved frames, s (rounded to whole steps).
         out: path of the HDF5 results file, or None.
         snapshot_every: keep the fields ``u``, ``v``, ``softening`` every this many frames.
@@ -92,7 +103,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     t_start = time.perf_counter()
     _positive("t_end", t_end)
     _positive("save_every", save_every)
-    dt = resolve_time_step(scene, dt)
+    dt = resolve_time_step(scene, dt, save_every)
     if not isinstance(snapshot_every, int) or snapshot_every < 1:
         raise ValueError(f"snapshot_every must be a positive integer, got {snapshot_every!r}")
     if out is not None:

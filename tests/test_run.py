@@ -78,9 +78,12 @@ def test_nan_stops_the_run_and_keeps_saved_frames(tmp_path, scene):
     assert back.series["t"].shape == (1,)
 
 
-def test_dt_auto_is_below_the_limit(scene):
-    res = pdjax.simulate(scene, t_end=2e-6, dt="auto", save_every=1e-6, progress=False)
-    assert res.attrs["dt"] <= pdjax.critical_time_step(scene.model)
+def test_dt_auto_is_below_the_limit_and_divides_the_save_interval(scene):
+    res = pdjax.simulate(scene, t_end=20e-6, dt="auto", save_every=10e-6, progress=False)
+    dt, limit = res.attrs["dt"], pdjax.critical_time_step(scene.model)
+    assert 0.3 * limit < dt <= 0.4 * limit
+    assert abs(10e-6 / dt - round(10e-6 / dt)) < 1e-9
+    np.testing.assert_allclose(res.series["t"], [0, 10e-6, 20e-6], rtol=1e-12, atol=1e-18)
 
 
 def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):

@@ -50,7 +50,7 @@ def test_blow_up_stops_the_run_with_a_message():
     sim = sys.modules["pdjax.simulate"]
     limit = pdjax.critical_time_step(scene.model, "power", iterations=2000)
     original = sim.resolve_time_step
-    sim.resolve_time_step = lambda scene, dt, safety=0.5: dt
+    sim.resolve_time_step = lambda scene, dt, *args, **kw: dt
     try:
         with pytest.raises(pdjax.SimulationError, match="blow-up|NaN"):
             pdjax.simulate(scene.with_parameters(f0=1e10), t_end=2000 * 1.2 * limit, dt=1.2 * limit,
