@@ -7,16 +7,20 @@ import os
 import sys
 import time
 
-#: The default run: the paper's problem at eps = 2.5 mm, m = 4, to T = 560 us, at a time
-#: step 2.5x the paper's (see README, "Default run"); --dt 2e-8 gives the paper's.
-DEFAULT_DT = 0.05e-6
+#: The default run: the paper's problem at eps = 2.5 mm, m = 4, to T = 560 us, on the mirrored
+#: half domain with dt = "auto" (0.4 x the stability limit, 0.19 us here): the fastest
+#: float64 setting whose crack-tip history matches the paper's dt = 0.02 us
+#: (benchmarks/accuracy.py; README, "Default run").  --full-domain --dt 2e-8 gives the
+#: paper's settings.
+DEFAULT_DT = "auto"
 
 
 def _sen_parser(sub):
     p = sub.add_parser("sen", help="run the single edge notch in tension (paper, section 8)",
                        description="Run the single edge notch. Default: eps = 2.5 mm, m = 4, "
-                                   "calibrated preset, T = 560 us, dt = 0.05 us (the paper's dt is "
-                                   "0.02 us: add --dt 2e-8). Writes OUT (HDF5) and OUT with .png.")
+                                   "calibrated preset, T = 560 us, the mirrored upper half, dt = auto "
+                                   "(0.4 x the stability limit; the paper's settings: --full-domain "
+                                   "--dt 2e-8). Writes OUT (HDF5) and OUT with .png.")
     p.add_argument("--horizon", type=float, default=2.5e-3, help="horizon eps in m (default 2.5e-3)")
     p.add_argument("--m", type=float, default=4, help="eps / h (default 4)")
     p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"],
@@ -28,7 +32,7 @@ def _sen_parser(sub):
     p.add_argument("--Gc", type=float, default=500.0, help="fracture toughness target, J/m^2")
     p.add_argument("--rho", type=float, default=1200.0, help="density, kg/m^3")
     p.add_argument("--f0", type=float, default=1e10, help="load rate, Pa/s")
-    p.add_argument("--dt", default=str(DEFAULT_DT), help="time step in s, or 'auto' (default 5e-8)")
+    p.add_argument("--dt", default=DEFAULT_DT, help="time step in s, or 'auto' (default: auto)")
     p.add_argument("--t-end", type=float, default=560e-6, help="end time in s (default 5.6e-4)")
     p.add_argument("--save-every", type=float, default=10e-6, help="save interval in s (default 1e-5)")
     p.add_argument("--snapshot-every", type=int, default=1, help="keep fields every n saves")
@@ -38,8 +42,8 @@ def _sen_parser(sub):
     p.add_argument("--precision", default="float64", choices=["float64", "float32"])
     p.add_argument("--notch", default="rectangle", choices=["rectangle", "slit"],
                    help="rectangle: width 2 eps, nodes removed (paper); slit: a pre-crack line")
-    p.add_argument("--symmetric", action="store_true",
-                   help="integrate the upper half only, mirrored across x2 = 0 (about 2x faster)")
+    p.add_argument("--full-domain", action="store_true",
+                   help="integrate the whole plate (default: the upper half, mirrored across x2 = 0)")
     p.add_argument("--out", default="sen.h5", help="results file (default sen.h5)")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -54,7 +58,8 @@ def _study_parser(sub):
     p.add_argument("--horizons", default="2.5e-3,1.25e-3,0.625e-3", help="comma-separated horizons, m")
     p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"])
     p.add_argument("--m", type=float, default=4)
-    p.add_argument("--dt", type=float, default=0.05e-6, help="time step, s (default 5e-8; paper 2e-8)")
+    p.add_argument("--dt", type=float, default=0.05e-6,
+                   help="time step, s (default 5e-8, 0.41 x the stability limit at eps = 0.625 mm; paper 2e-8)")
     p.add_argument("--t-end", type=float, default=560e-6)
     p.add_argument("--precision", default="float64", choices=["float64", "float32"])
     p.add_argument("--full-domain", action="store_true", help="integrate the whole plate, not the mirrored half")
@@ -89,7 +94,7 @@ def run_sen(args) -> int:
     scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
                       c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
                       failure=args.failure == "on", k=args.k, layout=args.layout,
-                      precision=args.precision, symmetric=args.symmetric, notch=args.notch)
+                      precision=args.precision, symmetric=not args.full_domain, notch=args.notch)
     print(f"pdjax sen: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds, "
           f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
           f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)

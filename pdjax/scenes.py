@@ -105,7 +105,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; choose one of {PRECISIONS}")
     if symmetric and layout != "stencil":
-        raise ValueError("symmetric=True needs the stencil layout")
+        raise ValueError("the mirrored half domain (symmetric=True) needs the stencil layout; "
+                         "use the full domain (--full-domain) with the padded layout")
     if notch not in ("rectangle", "slit"):
         raise ValueError(f"unknown notch {notch!r}; choose 'rectangle' or 'slit'")
     if notch_length >= width:
