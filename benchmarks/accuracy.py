@@ -21,6 +21,7 @@ machine's load disturbs far less than wall time; wall time is recorded too.
     python -m benchmarks.accuracy            # all but the three costliest configurations
     python -m benchmarks.accuracy --all      # also dt = 0.01 us, m = 6, the full domain at 0.02 us, grad kernel
     python -m benchmarks.accuracy --quick    # time steps and precision only
+    python -m benchmarks.accuracy --also "m=6 dt=0.1,dt=0.01"   # add some costly ones
 
 Finished runs are cached in benchmarks/results/accuracy/ and reused (``--rerun`` redoes them).
 
@@ -134,6 +135,9 @@ def main(argv) -> None:
 
     chosen = [c for c in CONFIGS if ("--quick" not in argv or c["name"] in QUICK)
               and ("--all" in argv or c["name"] not in COSTLY)]
+    if "--also" in argv:  # e.g. --also "m=6 dt=0.1,dt=0.01"
+        extra = argv[argv.index("--also") + 1].split(",")
+        chosen += [c for c in CONFIGS if c["name"] in extra and c not in chosen]
     rows = []
     for cfg in [REFERENCE] + [{**REFERENCE, **c} for c in chosen]:
         path = os.path.join(RUNS, cfg["name"].replace(" ", "_") + ".npz")
