@@ -9,7 +9,7 @@
    initial), against the Gershgorin bound (used to refuse a user's dt) and the power
    iteration estimate.
 2. Energy drift over 1e5 steps with no load, float32 and float64 (eps = 10 mm plate).
-3. Harsh loads at eps = 2.5 mm (mirrored half domain, dt = 0.05 us): a ramp ten times
+3. Harsh loads at eps = 2.5 mm (mirrored half domain, dt = auto): a ramp ten times
    steeper (f0 = 1e11), a step load (3.5 MPa at once), and the paper's load with random
    initial velocity noise (0.1 m/s per node): no NaN, energy balance kept.
 4. Past full fracture: the step load to T = 1.5 ms, until the plate is cut through and the
@@ -109,7 +109,7 @@ def harsh_run(name: str, t_end: float = 560e-6, m: float = 4, **kw) -> dict:
         state = initial_state(scene.model, v0=v0)
     t0 = time.perf_counter()
     try:
-        res = pdjax.simulate(scene, t_end=t_end, dt=0.05e-6, save_every=10e-6, snapshot_every=1000,
+        res = pdjax.simulate(scene, t_end=t_end, dt="auto", save_every=10e-6, snapshot_every=1000,
                              progress=False, state=state)
         err = None
     except pdjax.SimulationError as e:
