@@ -25,8 +25,9 @@ machine's load disturbs far less than wall time; wall time is recorded too.
 
 Finished runs are cached in benchmarks/results/accuracy/ and reused (``--rerun`` redoes them).
 
-Writes benchmarks/results/accuracy.json, benchmarks/results/accuracy_pareto.png and prints a
-Markdown table; per-run data lie in benchmarks/results/accuracy/ (not committed).
+Writes benchmarks/results/accuracy.json, benchmarks/results/accuracy_pareto.png, the
+reference's series and fields at 460/520 us as benchmarks/data/reference_eps2.5mm.h5, and
+prints a Markdown table; per-run data lie in benchmarks/results/accuracy/ (not committed).
 """
 
 from __future__ import annotations
@@ -154,6 +155,7 @@ def main(argv) -> None:
         rows.append(info)
         print(json.dumps(info), flush=True)
     ref = dict(np.load(os.path.join(RUNS, "reference.npz")))
+    export_reference(ref, rows[0])
     for r in rows:
         if "error" not in r:
             r.update(errors(ref, dict(np.load(os.path.join(RUNS, r["name"].replace(" ", "_") + ".npz")))))
@@ -163,6 +165,21 @@ def main(argv) -> None:
         json.dump(out, f, indent=1)
     pareto(rows, os.path.join(HERE, "results", "accuracy_pareto.png"))
     print_table(out)
+
+
+def export_reference(ref: dict, info: dict) -> None:
+    """The reference as a small HDF5 file (series, u at 460 and 520 us) under benchmarks/data."""
+    import h5py
+    os.makedirs(os.path.join(HERE, "data"), exist_ok=True)
+    with h5py.File(os.path.join(HERE, "data", "reference_eps2.5mm.h5"), "w") as f:
+        for k, v in info.items():
+            f.attrs[k] = v
+        f.attrs["horizon"] = 2.5e-3
+        f["mesh/positions"] = ref["positions"]
+        for k in ("t", "crack_tip", "residual", "work"):
+            f[f"series/{k}"] = ref[k]
+        f["snapshots/t"] = np.asarray(TIMES)
+        f.create_dataset("snapshots/u", data=ref["u"], compression="gzip")
 
 
 def pareto(rows, path) -> None:
