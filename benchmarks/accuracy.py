@@ -92,14 +92,15 @@ def run_one(cfg: dict) -> dict:
 
 
 def sample(pos_from, u_from, h, pos_to):
-    """Piecewise-constant extension of a grid field, sampled at other points."""
+    """Piecewise-constant extension of a node field ``u_from`` (N, ...) on a cell-centred grid
+    of spacing ``h``, sampled at other points (NaN outside the body)."""
     key = {(int(i), int(j)): k for k, (i, j) in enumerate(np.floor((pos_from - [0, -0.15]) / h).astype(int))}
     cells = np.floor((pos_to - [0, -0.15]) / h).astype(int)
-    out = np.full((len(pos_to),) + u_from.shape[2:], np.nan)
+    out = np.full((len(pos_to),) + u_from.shape[1:], np.nan)
     for k, (i, j) in enumerate(cells):
         n = key.get((int(i), int(j)))
         if n is not None:
-            out[k] = u_from[:, n] if u_from.ndim == 3 else u_from[n]
+            out[k] = u_from[n]
     return out
 
 
