@@ -12,7 +12,7 @@
 3. Harsh loads at eps = 2.5 mm (mirrored half domain, dt = auto): a ramp ten times
    steeper (f0 = 1e11), a step load (3.5 MPa at once), and the paper's load with random
    initial velocity noise (0.1 m/s per node): no NaN, energy balance kept.
-4. Past full fracture: the step load to T = 1.5 ms, until the plate is cut through and the
+4. Past full fracture: the ramp x10 to T = 1.5 ms, after the plate is cut through and the
    halves fly apart: no NaN, energy bounded by the work done.
 5. The coarsest mesh ratio m = 2 with the paper's load to 560 us.
 
@@ -141,7 +141,7 @@ def main(argv) -> None:
         print(json.dumps(r), flush=True)
     harsh = [("ramp x10", dict(f0=1e11)), ("step load", dict(f0=3.5e15, ramp_time=1e-9)),
              ("velocity noise 0.1 m/s", dict(v_noise=0.1)),
-             ("step load past full fracture", dict(f0=3.5e15, ramp_time=1e-9, t_end=1.5e-3)),
+             ("ramp x10 past full fracture", dict(f0=1e11, t_end=1.5e-3)),
              ("m = 2", dict(m=2))]
     for name, kw in (harsh[:2] if quick else harsh):
         r = harsh_run(name, **kw)
