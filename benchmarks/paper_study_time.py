@@ -3,9 +3,11 @@ whose crack-tip history stays within 1% of the paper's settings.
 
 The settings come from the accuracy benchmark at eps = 2.5 mm (benchmarks/results/
 accuracy.json): the fastest configuration whose largest crack-tip difference is below 1% of
-the reference's crack growth (reference: dt = 0.02 us, float64).  They are then run at each
-horizon (or, with ``--from DIR``, the wall times of a finished ``pdjax study`` in DIR are
-read from its files).
+the reference's crack growth (reference: dt = 0.02 us, float64), among the m = 4 ones (the
+study's m).  Its time step is carried to the other horizons as ``dt = "auto"`` (0.4 x the
+stability limit, which scales with eps): every dt up to 0.82 x the limit passed at 2.5 mm.
+They are then run at each horizon (or, with ``--from DIR``, the wall times of a finished
+``pdjax study`` in DIR are read from its files).
 
     python -m benchmarks.paper_study_time [--from study/calibrated] [--horizons 2.5e-3,1.25e-3]
 """
@@ -24,7 +26,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def fastest_within(tolerance: float = 0.01) -> dict:
     with open(os.path.join(HERE, "results", "accuracy.json")) as f:
         rows = json.load(f)["rows"]
-    ok = [r for r in rows if r.get("tip_rel", 1.0) <= tolerance and "cpu_s" in r]
+    ok = [r for r in rows if r.get("tip_rel", 1.0) <= tolerance and "cpu_s" in r and r["m"] == 4]
     return min(ok, key=lambda r: r["cpu_s"])
 
 
@@ -33,7 +35,8 @@ def main(argv) -> None:
     from benchmarks.common import cpu_seconds, machine
 
     best = fastest_within()
-    settings = {k: best[k] for k in ("m", "dt", "precision", "kernel", "symmetric")}
+    settings = {k: best[k] for k in ("m", "precision", "kernel", "symmetric")}
+    settings["dt"] = "auto"
     print(f"fastest settings within 1% of the reference at eps = 2.5 mm: {best['name']} {settings}")
     rows = []
     if "--from" in argv:
