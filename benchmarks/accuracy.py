@@ -184,22 +184,26 @@ def export_reference(ref: dict, info: dict) -> None:
 
 
 def pareto(rows, path) -> None:
+    """Run time against the crack-tip error (left) and the displacement error at 520 us (right)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     ok = [r for r in rows if "tip_rel" in r and r["name"] != "reference"]
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for r in ok:
-        ax.scatter(r["cpu_s"], max(r["tip_rel"], 1e-4), c="tab:blue" if r["symmetric"] else "tab:orange")
-        ax.annotate(r["name"], (r["cpu_s"], max(r["tip_rel"], 1e-4)), fontsize=7, xytext=(3, 3),
-                    textcoords="offset points")
-    ax.axhline(0.01, color="0.5", ls="--", lw=0.8)
-    ax.axvline(rows[0]["cpu_s"], color="0.5", ls=":", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("CPU time of the run (s, both cores)")
-    ax.set_ylabel("max crack-tip error / crack growth")
-    ax.set_title("eps = 2.5 mm, T = 560 us (blue: mirrored half, orange: full); floor at 1e-4")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for ax, key, label, floor in ((axes[0], "tip_rel", "max crack-tip error / crack growth", 1e-4),
+                                  (axes[1], "u_l2_520", "relative L2 error of u at 520 us", 1e-8)):
+        for r in ok:
+            y = max(r[key], floor)
+            ax.scatter(r["cpu_s"], y, c="tab:blue" if r["symmetric"] else "tab:orange")
+            ax.annotate(r["name"], (r["cpu_s"], y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.axvline(rows[0]["cpu_s"], color="0.5", ls=":", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("CPU time of the run (s, both cores)")
+        ax.set_ylabel(label)
+    axes[0].axhline(0.01, color="0.5", ls="--", lw=0.8)
+    fig.suptitle(f"eps = 2.5 mm, T = 560 us, against dt = 0.02 us float64 (dotted: its cost); "
+                 f"blue: mirrored half, orange: full plate; floors {1e-4:g} and {1e-8:g}")
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
