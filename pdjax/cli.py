@@ -8,7 +8,7 @@ import sys
 import time
 
 #: The default run: the paper's problem at eps = 2.5 mm, m = 4, to T = 560 us, on the mirrored
-#: half domain with dt = "auto" (0.4 x the stability limit, 0.19 us here): the fastest
+#: half domain with dt = "auto" (0.4 x the stability limit, 0.189 us here): the fastest
 #: float64 setting whose crack-tip history matches the paper's dt = 0.02 us
 #: (benchmarks/accuracy.py; README, "Default run").  --full-domain --dt 2e-8 gives the
 #: paper's settings.

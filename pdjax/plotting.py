@@ -21,6 +21,9 @@ def plot_run(result, path) -> None:
     if len(snaps.get("t", [])):
         x = result.positions
         soft = np.asarray(snaps["softening"][-1], bool)
+        if a.get("symmetric"):  # a mirrored half: show the whole plate
+            x = np.concatenate([x, x * [1.0, -1.0]])
+            soft = np.concatenate([soft, soft])
         ax2.scatter(x[~soft, 0] * 1e3, x[~soft, 1] * 1e3, s=0.2, c="0.85", rasterized=True)
         ax2.scatter(x[soft, 0] * 1e3, x[soft, 1] * 1e3, s=1.5, c="tab:red", rasterized=True)
         ax2.set_xlim(0, a.get("width", 0.1) * 1e3)
