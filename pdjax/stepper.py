@@ -8,8 +8,9 @@ NLMech, ``rho u_tt = L(u) + b``::
     a_{n+1}   = (L(u_{n+1}) + b(t_{n+1})) / rho
     v_{n+1}   = v_{n+1/2} + dt/2 a_{n+1}
 
-which is ``u_{n+1} = u_n + dt v_n + dt^2 a_n / 2``-consistent with the NLMech update and has
-the same displacements as the leapfrog.  One force evaluation per step.  With failure on,
+NLMech writes the same leapfrog as ``u_{n+1} = u_n + dt v + dt^2 a_n`` with the half-step
+velocity ``v = (u_n - u_{n-1}) / dt``; the displacements are identical, and here ``v_n`` is
+also available at whole steps for the kinetic energy.  One force evaluation per step.  With failure on,
 bonds are tested against ``k S_c`` at ``u_{n+1}`` before its force is computed.
 
 External work uses the trapezoid rule on the power,
