@@ -40,3 +40,12 @@ def run_child(module: str, args: dict, timeout: float = 3600) -> dict:
     if out.returncode != 0:
         return {"error": out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed", **args}
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def entry(child, main) -> None:
+    """Script entry: ``python -m benchmarks.X '{json}'`` runs ``child(args)`` and prints its JSON
+    (a configuration in a fresh process); any other arguments go to ``main``."""
+    if len(sys.argv) > 1 and sys.argv[1].startswith("{"):
+        print(json.dumps(child(json.loads(sys.argv[1]))))
+    else:
+        main(sys.argv[1:])

@@ -100,7 +100,5 @@ def print_table(out) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1].startswith("{"):
-        print(json.dumps(measure(json.loads(sys.argv[1]))))
-    else:
-        main(sys.argv[1:])
+    from benchmarks.common import entry
+    entry(measure, main)

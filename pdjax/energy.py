@@ -42,6 +42,11 @@ def softened_bonds(S, bonds, material, alive=None):
     return bonds.valid & soft
 
 
+def within_failure_strain(S, sqrt_r, material, k: float):
+    """``|S| <= k S_c(r)``: the bond survives this strain (``sqrt_r`` broadcasts to ``S``)."""
+    return jnp.abs(S) <= k * material.critical_strain(sqrt_r)
+
+
 def surviving_bonds(S, bonds, material, alive, k: float):
     """Irreversible failure: a bond dies once ``|S| > k S_c(r)``."""
-    return alive & (jnp.abs(S) <= k * material.critical_strain(bonds.sqrt_r))
+    return alive & within_failure_strain(S, bonds.sqrt_r, material, k)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .energy import within_failure_strain
+
 
 def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
     """``d(weight g(sqrt(r) S))/dS / r``: the bond force magnitude per unit node volume
@@ -42,7 +44,7 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None):
         S = ((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
         live = alive[b]
         if k is not None:
-            live = live & (jnp.abs(S) <= k * material.critical_strain(sr))
+            live = live & within_failure_strain(S, sr, material, k)
             survivors.append(live)
         t = jnp.where(live, bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
         if bonds.ghost_rows:
