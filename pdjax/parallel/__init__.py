@@ -1,0 +1,9 @@
+"""Domain decomposition over a device mesh (``jax.shard_map``): emulated CPU devices, several
+GPUs, or several processes (``jax.distributed``).  See docs/sharding.md."""
+
+from .devices import initialize, resolve, use_cpu_devices
+from .domain import ShardModel, ShardPlan
+from .stepping import advance, first_frame, force, frame, initial_state, rollout
+
+__all__ = ["ShardModel", "ShardPlan", "advance", "first_frame", "force", "frame", "initial_state",
+           "initialize", "resolve", "rollout", "use_cpu_devices"]

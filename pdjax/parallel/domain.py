@@ -1,0 +1,267 @@
+"""The decomposed domain: blocks of grid columns, their halos, and the per-shard model.
+
+The grid is split along ``x1`` (the column index ``i``, axis 1 of the ``(2, nx, ny)`` state
+and of the ``(B, nx, ny)`` bond arrays) into ``n`` blocks of ``nb = ceil(nx / n)`` columns;
+a grid that does not divide is padded with inactive columns (no bond, no load, at rest).
+Why columns and not rows:
+
+* the mirror ghost rows (``StencilBonds.extend`` / ``fold``) act within each column, so every
+  shard keeps them locally and the fused kernel runs unchanged, ghost rows included;
+* ``x1`` is the leading grid axis: a block and its halo are contiguous memory;
+* nodes are numbered column by column, so a block's nodes are one contiguous range of node
+  ids: a process's slice of the node arrays is a plain slice.
+
+The cost is the halo's length: ``ny`` cells instead of ``nx`` (the SEN's mirrored half has
+``nx = 160``, ``ny = 240`` at eps = 2.5 mm), i.e. 1.5x the bytes of a row split here.
+
+Each shard holds its block's state and the bond-shaped arrays of its *extended* block, the
+block plus ``R = reach`` columns on each side.  Every bond with an end on one of the block's
+nodes is stored at a node of the extended block, so the fused force on the extended block
+(halo displacements filled by ``ppermute``) is exact on the block's own nodes.  The failure
+mask ``alive`` is kept per shard over the extended block: a bond with both ends in two
+shards' extended blocks sees the same displacements in both, hence the same strain and the
+same irreversible decision.  Halo slots whose far end lies outside the extended block see a
+zero there and may be wrongly marked; they only ever act on halo nodes, whose forces are
+discarded.
+
+Global layouts (the arrays passed into ``shard_map``): own blocks are the padded grid
+``(.., n nb, ..)`` split evenly; extended blocks are concatenated, ``(B, n (nb + 2R), ny)``;
+the per-shard partial sums of external work and power are ``(n,)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from ..dynamics.model import Model, Probe
+from ..dynamics.stepper import State
+from ..model.fused import fused_force
+from ..model.stencil import StencilBonds
+from . import devices as _devices
+
+AXIS = "x"
+#: Partition specs: own-block state arrays, own-block node fields, replicated.
+STATE = P(None, AXIS, None)
+NODES = P(AXIS, None)
+REPLICATED = P()
+
+
+class ShardModel(Model):
+    """A ``Model`` whose array leaves are one shard's: own-block state-shaped leaves, the
+    extended block's bond-shaped leaves.  Inside ``shard_map`` it steps with
+    ``stepper.step`` unchanged: only the force (halo exchange, fused kernel on the extended
+    block) and the body force's shape differ.
+
+    Attributes (static):
+        halo: ``R``, columns of halo on each side.
+        block: ``nb``, own columns per shard.
+        shards: ``n``, the mesh size.
+        probe_masks: per probe, an own-block node mask ``(nb, ny)`` (point probes: one node).
+    """
+
+    halo: int = eqx.field(static=True, default=0)
+    block: int = eqx.field(static=True, default=0)
+    shards: int = eqx.field(static=True, default=1)
+    probe_masks: tuple = ()
+
+    def exchange(self, x):
+        """``x`` (own block along axis 1) with ``R`` halo columns on each side from the
+        neighbouring shards (zeros beyond the grid): two ``ppermute``s."""
+        R, n = self.halo, self.shards
+        shape = list(x.shape)
+        shape[1] = R
+        if n == 1:
+            zeros = jnp.zeros(shape, x.dtype)
+            return jnp.concatenate([zeros, x, zeros], axis=1)
+        lo, hi = x[:, :R], x[:, -R:]
+        left = jax.lax.ppermute(hi, AXIS, [(s, s + 1) for s in range(n - 1)])
+        right = jax.lax.ppermute(lo, AXIS, [(s + 1, s) for s in range(n - 1)])
+        return jnp.concatenate([left, x, right], axis=1)
+
+    def own(self, x, axis: int = 1):
+        """The own columns of an extended-block array."""
+        return jax.lax.slice_in_dim(x, self.halo, self.halo + self.block, axis=axis)
+
+    def internal_force(self, u, alive=None, material=None):
+        material = material or self.material
+        return self.own(fused_force(self.exchange(u), self.bonds, material, alive))
+
+    def force_and_failure(self, u, alive, material=None):
+        material = material or self.material
+        if not self.failure:
+            return self.internal_force(u, alive, material), alive
+        f, alive = fused_force(self.exchange(u), self.bonds, material, alive, k=self.k,
+                               breakable=self.breakable)
+        return self.own(f), alive
+
+    @property
+    def state_shape(self) -> tuple:
+        return (2, self.block, self.bonds.ny - self.bonds.ghost_rows)
+
+    def body_force(self, t):
+        return jnp.zeros(self.state_shape, jnp.asarray(self.material.c).dtype) + self.loading.body_force(t)
+
+
+class ShardPlan:
+    """How a stencil scene's model is laid out on a 1-D device mesh.
+
+    Args:
+        model: the scene's ``Model`` (stencil layout).
+        devices: ``None``/``"all"``, an int, or a sequence of devices (``devices.resolve``).
+    """
+
+    def __init__(self, model: Model, devices=None):
+        bonds = model.bonds
+        if not isinstance(bonds, StencilBonds):
+            raise ValueError("a sharded run needs the stencil layout (layout='stencil')")
+        devs = _devices.resolve(devices)
+        self.mesh = Mesh(np.asarray(devs, dtype=object), (AXIS,))
+        self.n = len(devs)
+        self.nx, self.R = bonds.nx, bonds.reach
+        self.nb = -(-self.nx // self.n)
+        if self.n > 1 and self.nb < self.R:
+            raise ValueError(f"{self.n} devices leave {self.nb} grid columns per device, fewer than the "
+                             f"halo of {self.R}; use at most {self.nx // self.R} devices for this grid")
+        self.ny_state = bonds.ny - bonds.ghost_rows
+        self.G = bonds.ghost_rows
+        self.global_model = model
+        self.index = np.asarray(bonds.index)
+        self.model = self._shard_model(model)
+
+    # -- host layouts --------------------------------------------------------------------
+    @property
+    def padded(self) -> int:
+        return self.n * self.nb
+
+    def blocks(self, x, axis: int = 1) -> np.ndarray:
+        """Own-block global layout: ``x`` padded with zeros to ``n nb`` along ``axis``."""
+        x = np.asarray(x)
+        pad = [(0, 0)] * x.ndim
+        pad[axis] = (0, self.padded - x.shape[axis])
+        return np.pad(x, pad)
+
+    def halo_blocks(self, x, axis: int = 1) -> np.ndarray:
+        """Extended-block global layout: each block with ``R`` columns each side, concatenated."""
+        x = np.asarray(x)
+        pad = [(0, 0)] * x.ndim
+        pad[axis] = (self.R, self.padded - x.shape[axis] + self.R)
+        xp = np.pad(x, pad)
+        span = self.nb + 2 * self.R
+        return np.concatenate([np.take(xp, np.arange(s * self.nb, s * self.nb + span), axis=axis)
+                               for s in range(self.n)], axis=axis)
+
+    def unhalo(self, x, axis: int = 1) -> np.ndarray:
+        """Inverse of ``halo_blocks`` (own columns of each block, padding cropped)."""
+        x = np.asarray(x)
+        span = self.nb + 2 * self.R
+        parts = [np.take(x, np.arange(s * span + self.R, s * span + self.R + self.nb), axis=axis)
+                 for s in range(self.n)]
+        return np.take(np.concatenate(parts, axis=axis), np.arange(self.nx), axis=axis)
+
+    def crop(self, x, axis: int = 1) -> np.ndarray:
+        return np.take(np.asarray(x), np.arange(self.nx), axis=axis)
+
+    def put(self, host, spec) -> jax.Array:
+        """A global array from a host array every process holds (each takes its shards)."""
+        host = np.asarray(host)
+        return jax.make_array_from_callback(host.shape, NamedSharding(self.mesh, spec), lambda i: host[i])
+
+    # -- the sharded model ---------------------------------------------------------------
+    def _shard_model(self, model: Model) -> ShardModel:
+        bonds = model.bonds
+        masks, probes = [], []
+        for probe in model.probes:
+            node = np.zeros(len(self.index[0]), bool)
+            if probe.kind == "point":
+                node[int(probe.index)] = True
+            else:
+                node = np.asarray(probe.mask, bool)
+            grid = np.zeros((self.nx, self.ny_state), bool)
+            grid[self.index[0], self.index[1]] = node
+            masks.append(grid)
+            probes.append(Probe(probe.name, probe.kind))
+        fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}
+        fields.update(probes=tuple(probes), probe_masks=tuple(masks), halo=self.R, block=self.nb,
+                      shards=self.n)
+        fields["bonds"] = eqx.tree_at(lambda b: b.index, bonds, np.zeros((2, 0), np.int32))
+        sharded = ShardModel(**fields)
+        specs = self.model_specs(sharded)
+
+        def place(path, leaf, spec):
+            name = jax.tree_util.keystr(path)
+            host = np.asarray(leaf)
+            if spec == STATE and name.endswith((".valid", ".breakable")):
+                host = self.halo_blocks(host)
+            elif spec != REPLICATED:
+                host = self.blocks(host, 1 if spec == STATE else 0)
+            return self.put(host, spec)
+
+        leaves = jax.tree_util.tree_flatten_with_path(sharded)[0]
+        spec_leaves = jax.tree_util.tree_leaves(specs)
+        placed = [place(p, l, s) for (p, l), s in zip(leaves, spec_leaves)]
+        return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(sharded), placed)
+
+    def model_specs(self, model: ShardModel):
+        """Partition specs of a ``ShardModel``'s leaves, by field: bond-shaped (extended
+        blocks) and state-shaped leaves split along axis 1, node fields along axis 0."""
+        nx = self.nx
+
+        def spec(path, leaf):
+            name = jax.tree_util.keystr(path)
+            shape = np.shape(leaf)
+            if name.endswith((".bonds.valid", ".breakable", ".profile", ".mask", ".initial_velocity")):
+                return STATE
+            if name.endswith(".bonds.x1") or ".probe_masks" in name:
+                return NODES
+            if len(shape) >= 2 and nx in shape[:2] and name != ".bonds.index":
+                raise ValueError(f"do not know how to shard the model leaf {name} {shape}")
+            return REPLICATED
+
+        return jax.tree_util.tree_map_with_path(spec, model)
+
+    # -- states ------------------------------------------------------------------------
+    def state_specs(self, state: State) -> State:
+        """Partition specs of a sharded ``State`` (None fields stay None)."""
+        opt = lambda x, s: None if x is None else s
+        return State(STATE, STATE, STATE, opt(state.alive, STATE), REPLICATED, P(AXIS), P(AXIS),
+                     opt(state.u_lo, STATE))
+
+    def shard_state(self, state: State) -> State:
+        """A global (unsharded) ``State`` to the sharded layout; the external work and power
+        go to shard 0's partial sums (the others start at zero)."""
+        host = lambda x: np.asarray(x)
+        first = lambda x: np.concatenate([np.atleast_1d(host(x)), np.zeros(self.n - 1, host(x).dtype)])
+        put = lambda x, spec, f: None if x is None else self.put(f(host(x)), spec)
+        return State(put(state.u, STATE, self.blocks), put(state.v, STATE, self.blocks),
+                     put(state.a, STATE, self.blocks), put(state.alive, STATE, self.halo_blocks),
+                     self.put(host(state.step), REPLICATED), self.put(first(state.work), P(AXIS)),
+                     self.put(first(state.power), P(AXIS)), put(state.u_lo, STATE, self.blocks))
+
+    def gather_state(self, state: State) -> State:
+        """A sharded ``State`` back to the global layout (numpy; this process's devices must
+        hold the whole state: single-process runs)."""
+        get = lambda x, f: None if x is None else f(np.asarray(x))
+        return State(get(state.u, self.crop), get(state.v, self.crop), get(state.a, self.crop),
+                     get(state.alive, self.unhalo), np.asarray(state.step),
+                     np.asarray(state.work).sum(), np.asarray(state.power).sum(), get(state.u_lo, self.crop))
+
+    # -- this process's part of a sharded array -----------------------------------------
+    def local_columns(self, arr, axis: int) -> tuple[int, np.ndarray]:
+        """``(first column, data)``: the contiguous columns of an own-block array held by
+        this process's devices (the padding cropped)."""
+        shards = sorted(arr.addressable_shards, key=lambda s: s.index[axis].start or 0)
+        start = shards[0].index[axis].start or 0
+        data = np.concatenate([np.asarray(s.data) for s in shards], axis=axis)
+        keep = max(0, min(data.shape[axis], self.nx - start))
+        return start, np.take(data, np.arange(keep), axis=axis)
+
+    def local_nodes(self, first_column: int, n_columns: int) -> np.ndarray:
+        """Node ids (a contiguous range) whose column lies in the given range."""
+        i = self.index[0]
+        return np.nonzero((i >= first_column) & (i < first_column + n_columns))[0]
