@@ -79,7 +79,8 @@ def resolve_time_step(scene, dt, save_every: float | None = None, safety: float 
 
 def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6,
              out=None, snapshot_every: int = 1, progress: bool = True, state=None,
-             checkpoint_every: int = 0, resume: bool = False, fields=None, xdmf: bool = True) -> Result:
+             checkpoint_every: int = 0, resume: bool = False, fields=None, xdmf: bool = True,
+             devices=None) -> Result:
     """Run the explicit scheme and return the saved series and snapshots.
 
     Args:
@@ -98,6 +99,10 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         resume: if ``out`` holds an unfinished run of the same settings with a checkpoint,
             continue it from there (a finished one is read back and returned as it is).
         xdmf: write ``out`` with ``.xdmf`` beside it (ParaView opens the snapshots).
+        devices: split the grid over a device mesh (``pdjax.parallel``; docs/sharding.md):
+            an int N (the first N devices), ``"all"`` or a sequence of devices; None: one
+            device, unsharded.  On a CPU, N devices must exist before JAX starts
+            (``pdjax.parallel.use_cpu_devices``); fewer raise a ValueError.
 
     Returns:
         ``Result`` with ``series`` (every frame, t = 0 included) and ``snapshots``.
@@ -106,6 +111,10 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         ValueError: bad input, before anything is compiled.
         SimulationError: NaN/Inf or energy blow-up; the file keeps the frames before it.
     """
+    if devices is not None:
+        from ..parallel.run import simulate_sharded
+        return simulate_sharded(scene, t_end, dt, save_every, out, snapshot_every, progress, state,
+                                checkpoint_every, resume, fields, xdmf, devices)
     t_start = time.perf_counter()
     _positive("t_end", t_end)
     _positive("save_every", save_every)
