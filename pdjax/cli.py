@@ -50,7 +50,10 @@ def _sen_parser(sub):
                    help="integrate the whole plate (default: the upper half, mirrored across x2 = 0)")
     p.add_argument("--out", default="sen.h5", help="results file (default sen.h5)")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    p.add_argument("--no-release-rate", action="store_true",
+                   help="do not measure the running tip's energy release rate after the run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _parallel_arguments(p)
 
 
 def _study_parser(sub):
@@ -62,10 +65,11 @@ def _study_parser(sub):
     p.add_argument("--horizons", default="2.5e-3,1.25e-3,0.625e-3", help="comma-separated horizons, m")
     p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"])
     p.add_argument("--m", type=float, default=4)
-    p.add_argument("--dt", type=float, default=0.05e-6,
-                   help="time step, s (default 5e-8, 0.41 x the stability limit at eps = 0.625 mm; paper 2e-8)")
+    p.add_argument("--dt", default="auto",
+                   help="time step in s, or 'auto' (default: 0.4 x the stability limit at each horizon; paper 2e-8)")
     p.add_argument("--t-end", type=float, default=560e-6)
-    p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--precision", default="float32", choices=["float64", "float32"],
+                   help="default float32: equal to float64 on this study (benchmarks/study_check.py)")
     p.add_argument("--full-domain", action="store_true", help="integrate the whole plate, not the mirrored half")
     p.add_argument("--notch", default="slit", choices=["slit", "rectangle", "rounded"])
     p.add_argument("--out-dir", default="study", help="folder of the results (default study/)")
@@ -78,11 +82,15 @@ def run_study_cli(args) -> int:
     from pdjax.analysis.study import run_study
 
     horizons = [float(x) for x in args.horizons.split(",") if x.strip()]
-    summary = run_study(horizons, preset=args.preset, out_dir=args.out_dir, dt=args.dt,
+    dt = args.dt if args.dt == "auto" else float(args.dt)
+    summary = run_study(horizons, preset=args.preset, out_dir=args.out_dir, dt=dt,
                         t_end=args.t_end, symmetric=not args.full_domain, precision=args.precision,
                         m=args.m, progress=not args.quiet, notch=args.notch)
+    from pdjax.analysis.energy_release import format_kinetic_table
     from pdjax.analysis.hypotheses import format_table
     print(format_table(summary))
+    print("\nKinetic relation (G over the lattice's Gc across x2 = 0, mean +- std over the propagation window):\n")
+    print(format_kinetic_table(summary["kinetic_relation"]))
     if not args.no_plots:
         from pdjax.analysis.plotting import plot_study
         for path in plot_study(args.out_dir):
@@ -95,6 +103,44 @@ def _x64(precision: str) -> None:
     if precision == "float64":
         import jax
         jax.config.update("jax_enable_x64", True)
+
+
+def _parallel_arguments(p) -> None:
+    g = p.add_argument_group("devices (docs/sharding.md)")
+    g.add_argument("--devices", type=int, default=None,
+                   help="split the grid over N devices: the first N GPUs, or the CPU split into N XLA "
+                        "devices; with several processes, the CPU devices of each process")
+    g.add_argument("--distributed", action="store_true",
+                   help="join a multi-process run (jax.distributed): coordinator, process count and id "
+                        "from the options below, else PDJAX_COORDINATOR, PDJAX_NUM_PROCESSES, "
+                        "PDJAX_PROCESS_ID, else detected by JAX (SLURM, Open MPI); one results file "
+                        "per process, OUT.p<k>.h5")
+    g.add_argument("--coordinator", default=None, help="coordinator address host:port (implies --distributed)")
+    g.add_argument("--num-processes", type=int, default=None, help="number of processes")
+    g.add_argument("--process-id", type=int, default=None, help="this process's id")
+
+
+def _setup_devices(args) -> None:
+    """Before JAX starts its backend: the CPU device count and the process group."""
+    if not hasattr(args, "devices"):
+        return
+    from pdjax.parallel import devices as _dev
+
+    args.distributed = args.distributed or any(
+        x is not None for x in (args.coordinator, args.num_processes, args.process_id))
+    if args.devices is not None and args.devices < 1:
+        raise ValueError(f"--devices must be a positive integer, got {args.devices}")
+    if args.distributed:
+        _dev.initialize(args.coordinator, args.num_processes, args.process_id, cpu_devices=args.devices)
+    elif args.devices is not None:
+        _dev.use_cpu_devices(args.devices)
+
+
+def _mesh_devices(args):
+    """``simulate``'s ``devices``: all of them in a multi-process run, else ``--devices``."""
+    if getattr(args, "distributed", False):
+        return "all"
+    return getattr(args, "devices", None)
 
 
 def _run_parser(sub):
@@ -110,6 +156,7 @@ def _run_parser(sub):
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--list", action="store_true", help="list the bundled decks and exit")
+    _parallel_arguments(p)
 
 
 def _bundled():
@@ -141,7 +188,20 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
           f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
           f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
     result = pdjax.simulate(scene, t_end=run.t_end, dt=run.dt, save_every=run.save_every, out=out,
-                            snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields)
+                            snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields,
+                            devices=_mesh_devices(args))
+    if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.run)
+        from pdjax.parallel.run import part_path
+        import jax
+        print(f"process {jax.process_index()} done in {time.perf_counter() - t0:.1f} s: wrote "
+              f"{part_path(out, jax.process_index())}")
+        return 0
+    if not getattr(args, "no_release_rate", False):
+        from pdjax.analysis.energy_release import add_release_rates
+        t1 = time.perf_counter()
+        if add_release_rates(out) is not None:
+            print(f"energy release rate of the running tip measured in {time.perf_counter() - t1:.1f} s "
+                  f"(/series/energy_release_rate; --no-release-rate skips it)", file=sys.stderr)
     png = os.path.splitext(out)[0] + ".png"
     if not args.no_plot:
         plot_run(result, png)
@@ -210,6 +270,7 @@ def main(argv=None) -> int:
     _run_parser(sub)
     args = parser.parse_args(argv)
     try:
+        _setup_devices(args)
         if args.command == "sen":
             return run_sen(args)
         if args.command == "run":

@@ -90,6 +90,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.lefm import wave_speeds
+
 #: Times of the paper's figures, s.
 TIMES = (460e-6, 520e-6)
 #: Width of the window of the crack-speed fit, s.
@@ -299,25 +301,9 @@ def field_image(positions, u, softening, h: float, origin, shape, symmetric: boo
 # --------------------------------------------------------------------------- metrics
 
 def rayleigh_speed(E: float, rho: float, nu: float = 0.25) -> dict:
-    """Plane-strain wave speeds of an isotropic solid.
-
-    ``mu = E / (2 (1 + nu))``, ``lambda = E nu / ((1 + nu)(1 - 2 nu))``, ``c_s = sqrt(mu / rho)``,
-    ``c_l = sqrt((lambda + 2 mu) / rho)``; ``c_R = sqrt(xi) c_s`` with ``xi`` the root in
-    ``(0, 1)`` of ``(2 - xi)^2 - 4 sqrt(1 - xi) sqrt(1 - xi c_s^2 / c_l^2)`` (bisection).
-
-    Returns:
-        ``{"c_R", "c_s", "c_l"}`` in m/s.
-    """
-    mu = E / (2 * (1 + nu))
-    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
-    cs, cl = math.sqrt(mu / rho), math.sqrt((lam + 2 * mu) / rho)
-    kappa = (cs / cl) ** 2
-    f = lambda xi: (2 - xi) ** 2 - 4 * math.sqrt(1 - xi) * math.sqrt(1 - kappa * xi)
-    lo, hi = 1e-6, 1.0  # f < 0 just above 0 (f ~ -2 (1 - kappa) xi), f(1) = 1 > 0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
-    return {"c_R": math.sqrt(0.5 * (lo + hi)) * cs, "c_s": cs, "c_l": cl}
+    """Plane-strain ``{"c_R", "c_s", "c_l"}`` in m/s (``model.lefm.wave_speeds``)."""
+    w = wave_speeds(E, rho, nu)
+    return {k: w[k] for k in ("c_R", "c_s", "c_l")}
 
 
 @functools.lru_cache(maxsize=32)

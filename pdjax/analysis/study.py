@@ -2,13 +2,18 @@
 
 ``run_study`` runs one resumable HDF5 file per horizon (``sen_eps<mm>.h5`` in ``out_dir``)
 with checkpoints after every frame: run the same command again and it continues where it
-stopped.  ``hypotheses.summarize`` then reads the files (no re-simulation) into the table of
-the paper's hypotheses, written as ``summary.json`` beside them.
+stopped.  Each file then gets its energy release rate series (``energy_release``).
+``hypotheses.summarize`` reads the files (no re-simulation) into the table of the paper's
+hypotheses and ``energy_release.kinetic_relation`` into the kinetic relation ``G/Gc``,
+both written as ``summary.json`` beside them.
 
-Default settings (see README, "The study"): m = 4, T = 560 us, saves every 10 us, fields
-every 20 us, the mirrored half domain (the problem is symmetric about ``x2 = 0``; a full
-domain loses that symmetry to round-off once bonds soften, docs/sen.md), float64, and
-``dt = 0.05 us`` (the paper's is 0.02 us; ``dt=2e-8`` gives it).
+Default settings (see README, "The study"): m = 4, T = 560 us, saves and fields every 10 us
+(the energy release rate is measured from the saved ``u`` and ``v``), the mirrored half
+domain (the problem is symmetric about ``x2 = 0``; a full domain loses that symmetry to
+round-off once bonds soften, docs/sen.md), float32 and ``dt = "auto"`` (0.4 x the
+Gershgorin stability limit): the fastest settings of the accuracy sweep
+(benchmarks/accuracy.py), checked at every horizon against a run at half the time step
+(benchmarks/study_check.py).  The paper's settings: ``precision="float64", dt=2e-8``.
 """
 
 from __future__ import annotations
@@ -25,8 +30,8 @@ def run_file(out_dir: str, horizon: float) -> str:
 
 
 def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str = "study",
-              dt: float = 0.05e-6, t_end: float = 560e-6, save_every: float = 10e-6,
-              snapshot_every: int = 2, symmetric: bool = True, precision: str = "float64",
+              dt="auto", t_end: float = 560e-6, save_every: float = 10e-6,
+              snapshot_every: int = 1, symmetric: bool = True, precision: str = "float32",
               m: float = 4, progress: bool = True, log=print, notch: str = "slit") -> dict:
     """Run (or resume) the SEN problem at each horizon, then summarise.
 
@@ -34,7 +39,8 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
         The summary dictionary (also written to ``out_dir/summary.json``).
     """
     import pdjax
-    from .hypotheses import summarize
+    from .energy_release import add_release_rates, kinetic_relation
+    from .hypotheses import _clean, summarize
 
     os.makedirs(out_dir, exist_ok=True)
     files, walls = [], {}
@@ -47,8 +53,11 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
         pdjax.simulate(scene, t_end=t_end, dt=dt, save_every=save_every, out=path,
                        snapshot_every=snapshot_every, progress=progress, checkpoint_every=1, resume=True)
         walls[f"{eps:g}"] = time.perf_counter() - t0
+        if add_release_rates(path) is not None:
+            log(f"eps = {eps * 1e3:g} mm: energy release rate measured ({time.perf_counter() - t0 - walls[f'{eps:g}']:.0f} s)")
         files.append(path)
     summary = summarize(files)
+    summary["kinetic_relation"] = _clean([kinetic_relation(f) for f in files])
     summary["wall_s_this_call"] = walls
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)

@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional, Union
 
+import jax.numpy as jnp
+
 from ..dynamics.time_functions import time_function
 from ..model.material import COMPRESSION, INFLUENCES
 from ..model.precision import PRECISIONS
@@ -193,7 +195,7 @@ class Load:
         if not self.components or any(c not in (1, 2) for c in self.components):
             raise ValueError(f"components: expected a list of 1 and/or 2, got {list(self.components)!r}")
         try:
-            time_function(self.time)
+            time_function(self.time, jnp.float32)  # validation only: no float64 needed
         except ValueError as err:
             raise ValueError(f"time: {err}") from None
 
