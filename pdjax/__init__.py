@@ -10,6 +10,7 @@ raises an error that says so.  The calibration switches x64 on for itself, local
 
 from ._version import __version__
 from .calibration.fit import calibrate
+from .compilation_cache import enable_compilation_cache
 from .dynamics.model import Model
 from .dynamics.simulate import SimulationError, simulate
 from .dynamics.stability import critical_time_step
@@ -24,6 +25,6 @@ from .scenes.sen import sen
 from .scenes.spec import SceneSpec
 
 __all__ = ["Material", "Model", "Result", "Scene", "SceneSpec", "SimulationError", "State", "__version__",
-           "build", "calibrate", "identify", "observe", "continuum_constants", "continuum_moduli", "critical_time_step",
+           "build", "calibrate", "enable_compilation_cache", "identify", "observe", "continuum_constants", "continuum_moduli", "critical_time_step",
            "initial_state", "load_deck", "paper_constants", "read_deck", "read_results", "rollout",
            "run_deck", "sen", "simulate", "step"]

@@ -263,6 +263,9 @@ def run_calibrate(args) -> int:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="pdjax", description="Differentiable cohesive peridynamics")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="do not keep compiled programs on disk (default: kept in ~/.cache/pdjax/jax, "
+                             "or PDJAX_CACHE_DIR; PDJAX_CACHE=off also turns it off)")
     sub = parser.add_subparsers(dest="command", required=True)
     _sen_parser(sub)
     _calibrate_parser(sub)
@@ -271,6 +274,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         _setup_devices(args)
+        if not args.no_cache:
+            from pdjax.compilation_cache import enable_compilation_cache
+            enable_compilation_cache()
         if args.command == "sen":
             return run_sen(args)
         if args.command == "run":

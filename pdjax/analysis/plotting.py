@@ -305,4 +305,37 @@ def plot_study(out_dir, fig_dir=None, times=None) -> list:
     p = os.path.join(fig_dir, "study_crack.png")
     plot_crack_history(runs, p)
     paths.append(p)
+    rated = [r for r in runs if "energy_release_rate" in r.series]
+    if rated:
+        from .energy_release import kinetic_relation
+        p = os.path.join(fig_dir, "study_kinetic_relation.png")
+        plot_kinetic_relation([kinetic_relation(r.path) for r in rated], p)
+        paths.append(p)
     return paths
+
+
+def plot_kinetic_relation(rows, path) -> None:
+    """``G/Gc`` (box flux, 3 eps, and crack opening) against time and against ``V/c_R`` over
+    the propagation window, one colour per run (``energy_release.kinetic_relation`` rows)."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for n, r in enumerate(rows):
+        colour = STUDY_COLOURS[n % len(STUDY_COLOURS)]
+        s = r["series"]
+        t = np.asarray(s["t"], float) * 1e6
+        label = f"eps = {r['horizon'] * 1e3:g} mm, m = {r['m']:g}"
+        for key, style, what in (("G_box_over_Gc", "-o", "box flux"), ("G_cod_over_Gc", ":s", "opening")):
+            y = np.asarray(s[key], float)
+            ax1.plot(t, y, style, ms=2.5, color=colour, label=f"{label}, {what}")
+            ax2.plot(np.asarray(s["V_over_c_R"], float), y, style[1:], ms=3, color=colour, label=f"{label}, {what}")
+    for ax in (ax1, ax2):
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_ylabel("G / Gc (lattice)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    ax1.set_xlabel("t (us)")
+    ax1.set_title("energy release rate of the running tip", fontsize=10)
+    ax2.set_xlabel("V / c_R")
+    ax2.set_title("kinetic relation", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

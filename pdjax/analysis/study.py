@@ -62,3 +62,38 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)
     return summary
+
+
+def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening", "failed")) -> list:
+    """Copy a study's files with every series but only the snapshots nearest ``times``
+    (default: the paper's 460 and 520 us) and the given ``fields``, compressed: a study small
+    enough to ship (``notebooks/study.ipynb`` reads it like the full one).  Returns the paths
+    written."""
+    import glob
+
+    import h5py
+    import numpy as np
+
+    from .hypotheses import TIMES
+
+    times = TIMES if times is None else tuple(times)
+    os.makedirs(dst_dir, exist_ok=True)
+    out = []
+    for src in sorted(glob.glob(os.path.join(src_dir, "sen_eps*mm.h5"))):
+        dst = os.path.join(dst_dir, os.path.basename(src))
+        with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+            for k, v in f.attrs.items():
+                g.attrs[k] = v
+            g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])
+            for name in ("mesh", "series"):
+                f.copy(name, g)
+            ts = f["snapshots/t"][...]
+            keep = sorted({int(np.argmin(np.abs(ts - t))) for t in times}) if len(ts) else []
+            snaps = g.create_group("snapshots")
+            snaps.create_dataset("t", data=ts[keep])
+            for name in fields:
+                if name in f["snapshots"]:
+                    data = f["snapshots"][name][keep] if keep else f["snapshots"][name][:0]
+                    snaps.create_dataset(name, data=data, compression="gzip", compression_opts=9, shuffle=True)
+        out.append(dst)
+    return out

@@ -42,6 +42,10 @@ def _advance(model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
     return state, jax.tree_util.tree_map(lambda x: x[0], frames)
 
 
+#: The frame of the initial state, one compiled program (not one per operation).
+_first_frame = eqx.filter_jit(diagnostics.frame)
+
+
 @eqx.filter_jit
 def _finite_steps(model, state, dt, n_steps: int):
     def body(s, _):
@@ -136,7 +140,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
              "snapshot_every": snapshot_every, "fields": ",".join(fields)}
     dt_arr = jnp.asarray(dt, jnp.asarray(model.material.c).dtype)
     state = initial_state(model) if state is None else state
-    first = diagnostics.frame(model, state, dt_arr, True, fields)
+    first = _first_frame(model, state, dt_arr, True, fields)
     series_keys = SERIES + tuple(k for k, v in first.items()
                                  if k not in SERIES and k != "finite" and np.ndim(v) == 0)
     result = Result(attrs, scene.positions, scene.volumes, {k: [] for k in series_keys + ("crack_tips", "crack_tip_ids")},

@@ -19,6 +19,13 @@ Layout (also in the README)::
     /series/crack_tips   (F, 8, 2) m: the tips of the softening zone's components (NaN-padded)
     /series/crack_tip_ids (F, 8) int: an id per tip that follows it from frame to frame (-1
                          padded); one id's tips over time are one crack's path
+    /series/energy_release_rate ...  the SEN's running tip, added after the run from the u and
+                         v snapshots (analysis/energy_release.py): energy_release_rate
+                         (J/m^2, box flux, 3 eps), _boxes (F, 3: 2, 3, 4 eps), _cod and
+                         _cod_windows (crack opening), stress_intensity_cod (Pa m^1/2),
+                         cod_tip (m), energy_flux, softening_power (F, 3, W/m),
+                         convective_flux (F, 3, J/m^2), softened_energy (J/m), tip_speed
+                         (m/s); settings as attributes of energy_release_rate
     /snapshots/t         (S,)   s
     /snapshots/u, v      (S, N, 2) m, m/s
     /snapshots/damage    (S, N) float64: fraction of each node's bond weight softened or broken

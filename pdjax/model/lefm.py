@@ -81,3 +81,20 @@ def energy_release_rate(K, V, E: float, rho: float, nu: float = 0.25):
     """``G = (1 - nu^2)/E A_I(V) K_I^2`` (J/m^2)."""
     w = wave_speeds(E, rho, nu)
     return (1 - nu**2) / E * universal_function(V, w["c_s"], w["c_l"], nu) * np.asarray(K, float) ** 2
+
+
+def edge_crack_factor(a_over_w: float) -> float:
+    """Tada's geometry factor of a single edge crack in a strip under remote tension,
+    ``K_I = F sigma sqrt(pi a)`` (0.5% for ``a/W <= 0.6``)."""
+    s = float(a_over_w)
+    return 1.12 - 0.231 * s + 10.55 * s**2 - 21.72 * s**3 + 30.39 * s**4
+
+
+def quasi_static_initiation(E: float, Gc: float, a: float, width: float, stress_rate: float,
+                            nu: float = 0.25) -> dict:
+    """The quasi-static LEFM estimate of initiation under a remote stress ``sigma = rate t``:
+    ``K_Ic = sqrt(E Gc/(1 - nu^2))``, ``sigma_c = K_Ic/(F sqrt(pi a))``, ``t_c = sigma_c/rate``."""
+    K_Ic = math.sqrt(E * Gc / (1 - nu**2))
+    F = edge_crack_factor(a / width)
+    sigma_c = K_Ic / (F * math.sqrt(math.pi * a))
+    return {"K_Ic": K_Ic, "F": F, "sigma_c": sigma_c, "t_c": sigma_c / stress_rate}
