@@ -255,7 +255,7 @@ def kinetic_relation(path, rates: dict | None = None) -> dict:
     D = np.asarray(rates["softened_energy"], float)
     sel = window & np.isfinite(D)
     slope = float(np.polyfit(tip[sel], D[sel], 1)[0]) if sel.sum() >= 3 else None
-    out = {"file": run.path, "horizon": eps, "m": a.get("m"), "Gc_lattice": Gc, "c_R": c_R,
+    out = {"file": run.path, "horizon": eps, "m": a.get("m"), "preset": a.get("preset"), "Gc_lattice": Gc, "c_R": c_R,
            "window_us": [float(t[window][0] * 1e6), float(t[window][-1] * 1e6)] if window.any() else None,
            "G_box_over_Gc": stats(rates["energy_release_rate"] / Gc),
            "G_cod_over_Gc": stats(rates["energy_release_rate_cod"] / Gc),
@@ -294,7 +294,7 @@ def format_kinetic_table(rows) -> str:
     def ms(d, spec="{:.3f}"):
         return "-" if not d or d.get("mean") is None else f"{spec.format(d['mean'])} +- {spec.format(d['std'])}"
 
-    head = ["eps (mm)", "m", "window (us)", "V/c_R", "G_box/Gc (3 eps)", "G_box/Gc 2 / 4 eps",
+    head = ["eps (mm)", "m", "preset", "window (us)", "V/c_R", "G_box/Gc (3 eps)", "G_box/Gc 2 / 4 eps",
             "box spread", "G_cod/Gc (2-5 eps)", "G_cod/Gc 1-3 / 3-8 eps", "dD/dl / Gc", "Gc lattice (J/m^2)"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -302,7 +302,7 @@ def format_kinetic_table(rows) -> str:
         mean = lambda key: "-" if not r.get(key) or r[key].get("mean") is None else f"{r[key]['mean']:.3f}"
         d = r.get("softened_energy_per_extension_over_Gc")
         out.append("| " + " | ".join([
-            f"{r['horizon'] * 1e3:g}", f"{r['m']:g}", "-" if not w else f"{w[0]:.0f}-{w[1]:.0f}",
+            f"{r['horizon'] * 1e3:g}", f"{r['m']:g}", str(r.get("preset")), "-" if not w else f"{w[0]:.0f}-{w[1]:.0f}",
             ms(r["V_over_c_R"]), ms(r["G_box_over_Gc"]), f"{mean('G_box2_over_Gc')} / {mean('G_box4_over_Gc')}",
             ms(r["box_spread"], "{:.2f}"), ms(r["G_cod_over_Gc"]),
             f"{mean('G_cod1-3_over_Gc')} / {mean('G_cod3-8_over_Gc')}",
