@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 
@@ -250,7 +251,9 @@ def kinetic_relation(path, rates: dict | None = None) -> dict:
                 "n": int(len(x))}
 
     boxes = np.asarray(rates["energy_release_rate_boxes"], float)
-    spread = (np.nanmax(boxes, axis=1) - np.nanmin(boxes, axis=1)) / np.abs(np.nanmean(boxes, axis=1))
+    with warnings.catch_warnings():  # saves without a moving tip are all-NaN rows
+        warnings.simplefilter("ignore", RuntimeWarning)
+        spread = (np.nanmax(boxes, axis=1) - np.nanmin(boxes, axis=1)) / np.abs(np.nanmean(boxes, axis=1))
     V = np.asarray(rates["tip_speed"], float)
     D = np.asarray(rates["softened_energy"], float)
     sel = window & np.isfinite(D)

@@ -67,8 +67,9 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
 def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening", "failed")) -> list:
     """Copy a study's files with every series but only the snapshots nearest ``times``
     (default: the paper's 460 and 520 us) and the given ``fields``, compressed: a study small
-    enough to ship (``notebooks/study.ipynb`` reads it like the full one).  Returns the paths
-    written."""
+    enough to ship (``notebooks/study.ipynb`` reads it like the full one).  Displacements are
+    kept to 10 nm (HDF5 scale-offset filter): a bond strain changes by at most 1e-4 at
+    eps = 0.625 mm, against critical strains of 2e-2.  Returns the paths written."""
     import glob
 
     import h5py
@@ -86,7 +87,11 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
                 g.attrs[k] = v
             g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])
             for name in ("mesh", "series"):
-                f.copy(name, g)
+                grp = g.create_group(name)
+                for key, ds in f[name].items():
+                    grp.create_dataset(key, data=ds[...], compression="gzip", compression_opts=9, shuffle=True)
+                    for k, v in ds.attrs.items():
+                        grp[key].attrs[k] = v
             ts = f["snapshots/t"][...]
             keep = sorted({int(np.argmin(np.abs(ts - t))) for t in times}) if len(ts) else []
             snaps = g.create_group("snapshots")
@@ -94,6 +99,7 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
             for name in fields:
                 if name in f["snapshots"]:
                     data = f["snapshots"][name][keep] if keep else f["snapshots"][name][:0]
-                    snaps.create_dataset(name, data=data, compression="gzip", compression_opts=9, shuffle=True)
+                    lossy = {"scaleoffset": 8} if data.dtype.kind == "f" else {}  # 10 nm steps of u
+                    snaps.create_dataset(name, data=data, compression="gzip", compression_opts=9, shuffle=True, **lossy)
         out.append(dst)
     return out
