@@ -172,31 +172,40 @@ def initial_state(plan: ShardPlan, model=None, compensated: bool | None = None) 
     return _init(_Static(plan), model, state, model.material)
 
 
+@eqx.filter_jit
+def _roll(plan, model, state, material, dt, n_inner: int, n_outer: int, checkpoint: bool):
+    def local(model, state, material, dt):
+        frame_fn = lambda m, s: frame(m, s, dt, False)[0]
+        s, series = _rollout(model, _local(state), dt, n_inner, n_outer, frame_fn, material, checkpoint)
+        return _global(s), series
+    return _sharded(plan, local, model, state, (plan.state_specs(state), REPLICATED), material, dt)
+
+
 def rollout(plan: ShardPlan, state: State, dt, n_inner: int, n_outer: int, model=None, material=None,
             checkpoint: bool = False):
     """``stepper.rollout`` across shards: ``(state, series)``, ``series`` stacking the
     sharded frame's scalars after each block.  Differentiable in ``model``'s and
-    ``material``'s leaves (call it inside ``jax.grad``/``jax.jit``)."""
+    ``material``'s leaves (``jax.grad`` through ``shard_map``: the halo ``ppermute``s
+    transpose to the reverse exchange, replicated parameters' cotangents are summed)."""
     model = plan.model if model is None else model
     material = model.material if material is None else material
+    dt = jnp.asarray(dt, jnp.asarray(material.c).dtype)
+    return _roll(_Static(plan), model, state, material, dt, n_inner, n_outer, checkpoint)
 
-    def local(model, state, material):
-        frame_fn = lambda m, s: frame(m, s, dt, False)[0]
-        s, series = _rollout(model, _local(state), dt, n_inner, n_outer, frame_fn, material, checkpoint)
-        return _global(s), series
-    return _sharded(plan, local, model, state, (plan.state_specs(state), REPLICATED), material)
+
+@eqx.filter_jit
+def _force(plan, model, u, alive):
+    def local(model, u, alive):
+        return model.internal_force(u, alive)
+    return jax.shard_map(local, mesh=plan.mesh, in_specs=(plan.model_specs(model), STATE, STATE),
+                         out_specs=STATE)(model, u, alive)
 
 
 def force(plan: ShardPlan, u, alive=None, model=None):
     """The sharded force ``L(u)`` (own-block layout) of a sharded ``u``, with bonds ``alive``
     (extended-block layout) or all of them."""
     model = plan.model if model is None else model
-
-    def local(model, u, alive):
-        return model.internal_force(u, alive)
-    alive = model.bonds.valid if alive is None else alive
-    return jax.shard_map(local, mesh=plan.mesh, in_specs=(plan.model_specs(model), STATE, STATE),
-                         out_specs=STATE)(model, u, alive)
+    return _force(_Static(plan), model, u, model.bonds.valid if alive is None else alive)
 
 
 class _Static:

@@ -1,0 +1,188 @@
+"""Sharded-against-unsharded measurements on 4 emulated CPU devices, in float64, printed as
+JSON for ``tests/test_sharding.py`` (which runs this file in a subprocess: the device count
+is fixed when JAX starts, and the test process has started it with one device).
+
+Usage: ``python tests/sharding_checks.py TMPDIR``.
+"""
+
+import json
+import sys
+
+import jax
+
+if __name__ == "__main__":  # (sharding_worker.py imports the scene settings only)
+    jax.config.update("jax_num_cpu_devices", 4)
+    jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pdjax  # noqa: E402
+from pdjax import parallel  # noqa: E402
+from pdjax.dynamics.stepper import initial_state, rollout  # noqa: E402
+from pdjax.parallel import stepping  # noqa: E402
+from pdjax.parallel.domain import STATE  # noqa: E402
+
+#: The coarse SEN (eps = 10 mm, m = 4: 40 columns) loaded 30x faster than the paper's, so
+#: that bonds fail within 100 us (1,386 of them by then) and the run takes 140 steps.
+SCENE = dict(horizon=0.01, m=4, f0=3e11, ramp_time=50e-6)
+RUN = dict(t_end=100e-6, dt="auto", save_every=20e-6, progress=False)
+
+
+def rel(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def force_checks(out):
+    """Sharded force of a random u (and a random set of broken bonds) against the global
+    kernel: the mirrored half on 3 devices (40 columns padded to 3 x 14), the full domain on 4,
+    and on 1 (a one-shard mesh: zero halos, no exchange)."""
+    rng = np.random.default_rng(0)
+    for name, symmetric, n in (("half", True, 3), ("full", False, 4), ("one", False, 1)):
+        model = pdjax.sen(symmetric=symmetric, **SCENE).model
+        u = rng.normal(size=model.bonds.state_shape) * 1e-5
+        alive = np.asarray(model.bonds.valid) & (rng.random(model.bonds.valid.shape) > 0.2)
+        ref = np.asarray(model.internal_force(jnp.asarray(u), jnp.asarray(alive)))
+        plan = parallel.ShardPlan(model, n)
+        f = parallel.force(plan, plan.put(plan.blocks(u), STATE), plan.put(plan.halo_blocks(alive), STATE))
+        out[f"force_{name}"] = rel(plan.crop(np.asarray(f)), ref)
+
+
+def halo_alive_mismatch(plan, sharded_alive, global_alive):
+    """Halo bond slots whose both ends lie in the shard's extended block and on the grid,
+    compared with the owner's (global) decision: ``(mismatches, broken slots checked)``."""
+    ext = np.asarray(sharded_alive)
+    glob = np.asarray(global_alive)
+    span = plan.nb + 2 * plan.R
+    bad = checked = 0
+    for s in range(plan.n):
+        for e in list(range(plan.R)) + list(range(plan.R + plan.nb, span)):
+            g = s * plan.nb - plan.R + e
+            if not 0 <= g < plan.nx:
+                continue
+            for b, (dx, _) in enumerate(plan.global_model.bonds.offsets):
+                if 0 <= e + dx < span and 0 <= g + dx < plan.nx:
+                    mine, owner = ext[b, s * span + e], glob[b, g]
+                    bad += int(np.sum(mine != owner))
+                    checked += int(np.sum(~owner & np.asarray(plan.global_model.bonds.valid)[b, g]))
+    return bad, checked
+
+
+def run_checks(out, tmp):
+    scene = pdjax.sen(symmetric=True, **SCENE)
+    whole = pdjax.simulate(scene, out=f"{tmp}/whole.h5", **RUN)
+    sharded = pdjax.simulate(scene, devices=3, **RUN)
+    out["failed_bonds"] = int(whole.series["failed_bonds"][-1])
+    out["run_u"] = rel(sharded.snapshots["u"], whole.snapshots["u"])
+    out["run_v"] = rel(sharded.snapshots["v"], whole.snapshots["v"])
+    out["run_damage"] = rel(sharded.snapshots["damage"], whole.snapshots["damage"])
+    out["run_series"] = max(rel(sharded.series[k], whole.series[k]) for k in
+                            ("kinetic_energy", "strain_energy", "fracture_energy", "external_work", "crack_tip",
+                             "failed_bonds", "softened_nodes", "crack_length"))
+    out["run_residual"] = rel(sharded.series["energy_residual"] - whole.series["energy_residual"] + whole.series["external_work"],
+                              whole.series["external_work"])
+    out["run_alive_equal"] = bool(np.array_equal(np.asarray(sharded.state.alive), np.asarray(whole.state.alive)))
+    out["run_failed_equal"] = bool(np.array_equal(sharded.snapshots["failed"], whole.snapshots["failed"]))
+
+    # the halo copies of the failure mask agree with their owners (the same calls as the
+    # 3-device run's, so no new compile)
+    plan = parallel.ShardPlan(scene.model, 3)
+    dt = jnp.asarray(whole.attrs["dt"])
+    s = parallel.initial_state(plan)
+    per_save = int(whole.series["step"][1])
+    for _ in range(len(whole.series["t"]) - 1):
+        s, _, _ = parallel.advance(plan, s, dt, per_save, True, pdjax.io.hdf5.SNAPSHOTS)
+    out["halo_mismatch"], out["halo_broken_checked"] = halo_alive_mismatch(plan, s.alive, whole.state.alive)
+
+    # a run checkpointed on 2 devices resumes on 3, and unsharded
+    kw = dict(RUN, checkpoint_every=1)
+    real, calls = stepping.advance, []
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt("session ended")
+        return real(*args, **kwargs)
+
+    for name, devices in (("resume_3", 3), ("resume_1", None)):
+        path = f"{tmp}/{name}.h5"
+        calls.clear()
+        stepping.advance = flaky
+        try:
+            pdjax.simulate(scene, out=path, devices=2, **kw)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            stepping.advance = real
+        out[f"{name}_frames_before"] = int(pdjax.read_results(path).series["t"].shape[0])
+        resumed = pdjax.simulate(scene, out=path, resume=True, devices=devices, **kw)
+        back = pdjax.read_results(path)
+        out[f"{name}_u"] = max(rel(resumed.snapshots["u"], whole.snapshots["u"]),
+                               rel(back.snapshots["u"], whole.snapshots["u"]))
+        out[f"{name}_series"] = max(rel(back.series[k], whole.series[k]) for k in
+                                    ("t", "strain_energy", "external_work", "failed_bonds", "crack_length"))
+        out[f"{name}_status"] = back.attrs["status"]
+
+
+def gradient_check(out):
+    """d(final strain + kinetic energy)/d(c, beta) through 20 steps with failure on, at
+    m = 3 (12 offsets, a halo of 2 columns: the reverse pass compiles 3x faster than m = 4)."""
+    scene = pdjax.sen(symmetric=True, **{**SCENE, "m": 3})
+    model = scene.model
+    dt = 0.7e-6
+    plan = parallel.ShardPlan(model, 2)
+    s0 = parallel.initial_state(plan)
+    g0 = initial_state(model)
+    n_inner, n_outer = 10, 2
+    from pdjax.dynamics import diagnostics
+
+    def unsharded(params):
+        mdl = model.with_parameters(c=params[0], beta=params[1])
+        frame = lambda m, s: diagnostics.frame(m, s, dt, False)
+        _, fr = rollout(mdl, g0, dt, n_inner, n_outer, frame)
+        return fr["strain_energy"][-1] + fr["kinetic_energy"][-1]
+
+    def sharded(params):
+        mdl = plan.model.with_parameters(c=params[0], beta=params[1])
+        _, series = parallel.rollout(plan, s0, dt, n_inner, n_outer, model=mdl)
+        return series["strain_energy"][-1] + series["kinetic_energy"][-1]
+
+    p = jnp.asarray([float(model.material.c) * 1.01, float(model.material.beta) * 0.99])
+    va, ga = jax.jit(jax.value_and_grad(unsharded))(p)
+    vb, gb = jax.jit(jax.value_and_grad(sharded))(p)
+    out["grad_value"] = rel(vb, va)
+    out["grad"] = rel(gb, ga)
+    out["grad_norm"] = float(jnp.max(jnp.abs(ga)))
+
+
+def hlo_check(out):
+    """The compiled save interval of a 2-device run: collectives by kind."""
+    scene = pdjax.sen(symmetric=True, **SCENE)
+    plan = parallel.ShardPlan(scene.model, 2)
+    s = parallel.initial_state(plan)
+    dt = jnp.asarray(0.7e-6)
+    step = jax.jit(lambda model, state: parallel.advance(plan, state, dt, 2, True, ("u", "damage"), model))
+    text = step.lower(plan.model, s).compile().as_text()
+    for op in ("all-gather", "all-to-all", "collective-permute", "all-reduce"):
+        out[f"hlo_{op}"] = text.count(f" {op}(") + text.count(f" {op}-start(")
+
+
+def device_error(out):
+    try:
+        pdjax.simulate(pdjax.sen(symmetric=True, **SCENE), devices=8, **RUN)
+    except ValueError as err:
+        out["too_many_devices"] = str(err)
+
+
+if __name__ == "__main__":
+    import time
+    results = {}
+    checks = (force_checks, hlo_check, device_error, gradient_check, run_checks)
+    if len(sys.argv) > 2:
+        checks = [c for c in checks if c.__name__ in sys.argv[2].split(",")]
+    for check in checks:
+        t0 = time.perf_counter()
+        check(results, *([sys.argv[1]] if check is run_checks else []))
+        results[f"seconds_{check.__name__}"] = round(time.perf_counter() - t0, 1)
+    print("RESULTS " + json.dumps(results))

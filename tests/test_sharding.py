@@ -1,0 +1,138 @@
+"""Domain decomposition (``pdjax.parallel``): sharded runs equal unsharded ones.
+
+This process has started JAX with one CPU device, so the measurements run in subprocesses
+with emulated devices: ``sharding_checks.py`` (4 CPU devices, float64, one process: every
+compile is paid once) and ``sharding_worker.py`` (2 processes on localhost, 2 CPU devices
+each, ``jax.distributed`` with gloo collectives).  The tests below assert on what they
+measure.  Scene: the coarse SEN (eps = 10 mm, m = 4, 40 x 64 bond grid), loaded fast enough
+that 1,386 bonds fail within 100 us (a run at eps = 2.5 mm would take minutes here).
+"""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pdjax
+from conftest import small_sen
+from pdjax import parallel
+from pdjax.parallel.run import read_parts
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TOL_FORCE, TOL_RUN = 1e-12, 1e-10
+
+
+@pytest.fixture(scope="module")
+def measured(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sharding")
+    proc = subprocess.run([sys.executable, os.path.join(HERE, "sharding_checks.py"), str(tmp)],
+                          capture_output=True, text=True, timeout=1200, cwd=HERE)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULTS ")][-1]
+    return json.loads(line[len("RESULTS "):]), tmp
+
+
+def test_sharded_force_equals_unsharded(measured):
+    m, _ = measured
+    for key in ("force_half", "force_full", "force_one"):
+        assert m[key] <= TOL_FORCE, (key, m[key])
+
+
+def test_sharded_sen_run_with_failure_equals_unsharded(measured):
+    m, _ = measured
+    assert m["failed_bonds"] > 1000  # failure is exercised
+    for key in ("run_u", "run_v", "run_damage", "run_series", "run_residual"):
+        assert m[key] <= TOL_RUN, (key, m[key])
+    assert m["run_alive_equal"] and m["run_failed_equal"]
+
+
+def test_halo_copies_of_the_failure_mask_agree_with_their_owners(measured):
+    m, _ = measured
+    assert m["halo_broken_checked"] > 0  # broken bonds lie in the compared halo slots
+    assert m["halo_mismatch"] == 0
+
+
+def test_gradients_through_a_sharded_rollout(measured):
+    m, _ = measured
+    assert m["grad_norm"] > 0
+    assert m["grad_value"] <= 1e-12
+    assert m["grad"] <= TOL_RUN
+
+
+def test_compiled_sharded_step_has_halo_exchange_and_no_gather(measured):
+    m, _ = measured
+    assert m["hlo_all-gather"] == 0 and m["hlo_all-to-all"] == 0
+    assert m["hlo_collective-permute"] >= 2  # the two halo sends of a step
+    assert m["hlo_all-reduce"] >= 1  # the frame's psum/pmax
+
+
+def test_checkpoint_on_two_devices_resumes_on_three_and_on_one(measured):
+    m, _ = measured
+    for name in ("resume_3", "resume_1"):
+        assert m[f"{name}_frames_before"] == 3  # interrupted after t = 0 and two frames
+        assert m[f"{name}_status"] == "complete"
+        assert m[f"{name}_u"] <= TOL_RUN and m[f"{name}_series"] <= TOL_RUN
+
+
+def test_too_many_devices_is_a_clear_error(measured):
+    m, _ = measured
+    msg = m["too_many_devices"]
+    assert "8 devices asked for" in msg and "4 cpu device" in msg and "XLA_FLAGS" in msg
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_each_with_two_devices(measured):
+    """``jax.distributed`` on localhost (gloo): each process writes its part; the joined
+    parts equal the unsharded run."""
+    _, tmp = measured
+    out, port = str(tmp / "multi.h5"), _free_port()
+    procs = [subprocess.Popen([sys.executable, os.path.join(HERE, "sharding_worker.py"), str(port), str(k), out],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=HERE)
+             for k in range(2)]
+    logs = [p.communicate(timeout=600)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), "\n".join(x[-3000:] for x in logs)
+    parts = [pdjax.read_results(parallel.run.part_path(out, k)) for k in range(2)]
+    assert parts[0].attrs["node_stop"] == parts[1].attrs["node_start"]  # one writer per process, disjoint nodes
+    joined, whole = read_parts(out), pdjax.read_results(str(tmp / "whole.h5"))
+    np.testing.assert_array_equal(joined.positions, whole.positions)
+    scale = np.max(np.abs(whole.snapshots["u"]))
+    assert np.max(np.abs(joined.snapshots["u"] - whole.snapshots["u"])) <= TOL_RUN * scale
+    np.testing.assert_array_equal(joined.snapshots["failed"], whole.snapshots["failed"])
+    for k in ("strain_energy", "kinetic_energy", "external_work", "failed_bonds", "crack_tip"):
+        np.testing.assert_allclose(joined.series[k], whole.series[k], rtol=TOL_RUN, atol=0)
+    assert np.all(np.isnan(joined.series["crack_length"]))  # not produced across processes (run.py)
+
+
+def test_block_layouts_round_trip(scene):
+    plan = parallel.ShardPlan(scene.model, 1)
+    alive = np.asarray(scene.model.bonds.valid)
+    ext = plan.halo_blocks(alive)
+    assert ext.shape[1] == plan.nb + 2 * plan.R
+    assert not ext[:, :plan.R].any()  # beyond the grid: no bond
+    np.testing.assert_array_equal(plan.unhalo(ext), alive)
+    assert plan.local_nodes(0, plan.nx).tolist() == list(range(scene.n_nodes))
+
+
+def test_sharding_needs_the_stencil_layout(padded_scene):
+    with pytest.raises(ValueError, match="stencil layout"):
+        parallel.ShardPlan(padded_scene.model, 1)
+
+
+def test_cli_refuses_a_bad_device_count(capsys):
+    from pdjax.cli import main
+    assert main(["sen", "--devices", "0", "--t-end", "1e-6"]) == 2
+    assert "--devices must be a positive integer" in capsys.readouterr().err
+
+
+def test_library_refuses_more_devices_than_exist():
+    with pytest.raises(ValueError, match="XLA_FLAGS=--xla_force_host_platform_device_count=64"):
+        pdjax.simulate(small_sen(), t_end=1e-6, dt=0.05e-6, save_every=1e-6, progress=False, devices=64)
