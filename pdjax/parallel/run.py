@@ -183,12 +183,9 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
             record(series0, nodes0, 0, True)
         e0 = float(result.series["kinetic_energy"][0] + result.series["strain_energy"][0])
         t_wall, step0 = time.perf_counter(), int(_host(sstate.step))
-        for index, n in enumerate(blocks, start=1):
-            if index <= done:
-                continue
-            start_step = int(_host(sstate.step))
-            snapshot = index % snapshot_every == 0
-            sstate, series, nodes = stepping.advance(plan, sstate, dt_arr, n, snapshot, fields)
+
+        def finish(index, n, start_step, block_state, series, nodes, snapshot):
+            """Host work of one block: checks, saving, checkpoint, progress."""
             if not bool(_host(series["finite"])):
                 raise SimulationError(f"the state became NaN/Inf between steps {start_step} and {start_step + n} "
                                       f"(t = {start_step * dt * 1e6:.4f} to {(start_step + n) * dt * 1e6:.4f} us); "
@@ -201,11 +198,25 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
                                       f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
                                       f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
-                writer.checkpoint(plan.gather_state(sstate), index)
+                writer.checkpoint(plan.gather_state(block_state), index)
             if bar is not None:
                 rate = (row["step"] - step0) / max(time.perf_counter() - t_wall, 1e-9)
                 bar.set_postfix_str(f"{rate:.0f} steps/s on {plan.n} devices")
                 bar.update(n * dt * 1e6)
+
+        # as in simulate: the next block is dispatched before the host saves the last one
+        pending, start_step = None, step0
+        for index, n in enumerate(blocks, start=1):
+            if index <= done:
+                continue
+            snapshot = index % snapshot_every == 0
+            sstate, series, nodes = stepping.advance(plan, sstate, dt_arr, n, snapshot, fields)
+            if pending is not None:
+                finish(*pending)
+            pending = (index, n, start_step, sstate, series, nodes, snapshot)
+            start_step += n
+        if pending is not None:
+            finish(*pending)
     except BaseException as err:
         status = f"stopped: {err}"
         raise
