@@ -77,8 +77,9 @@ Per pair of successive horizons (convergence in ``eps``):
   ``log(d_a / d_b) / log(eps_a / eps_b)`` (``log2(d_a / d_b)`` for halved horizons): the
   observed order ``p`` of ``||u(eps) - u(eps/2)|| ~ eps^p``.
 
-Hypothesis 2 (``SZ = F``) is not measured: the files hold the softening zone but not the
-set of nodes with a failed bond.
+Hypothesis 2 (``SZ = F``) and the strain conditions of hypotheses 1 and 3 are measured on
+the bond strains of the saved displacements by ``strains.strain_conditions``; the kinetic
+relation by ``energy_release.kinetic_relation``.
 """
 
 from __future__ import annotations

@@ -199,11 +199,9 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
             record(first, 0)
         e0 = float(result.series["kinetic_energy"][0] + result.series["strain_energy"][0])
         t_wall = time.perf_counter()
-        for index, n in enumerate(blocks, start=1):
-            if index <= done:
-                continue
-            start = state
-            state, frame = _advance(model, state, dt_arr, n, index % snapshot_every == 0, fields)
+
+        def finish(index, n, start, block_state, frame):
+            """Host work of one block: checks, saving, checkpoint, progress."""
             if not bool(frame["finite"]):
                 flags = np.asarray(_finite_steps(model, start, dt_arr, n))
                 bad = int(start.step) + int(np.argmin(flags)) + 1
@@ -217,13 +215,33 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
                                       f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
                                       f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
-                writer.checkpoint(state, index)
+                writer.checkpoint(block_state, index)
             if bar is not None:
-                rate = (int(state.step) - int(first["step"])) / max(time.perf_counter() - t_wall, 1e-9)
+                rate = (int(row["step"]) - int(first["step"])) / max(time.perf_counter() - t_wall, 1e-9)
                 tip = row.get("crack_tip", row["crack_length"])
                 bar.set_postfix_str(f"{rate:.0f} steps/s, {'tip' if 'crack_tip' in row else 'crack'} "
                                     f"{tip * 1e3:.1f} mm")
                 bar.update(n * dt * 1e6)
+
+        # The next block is dispatched before the host saves the last one (JAX runs it
+        # asynchronously), so writing a frame does not stall the stepping.
+        pending = None
+        for index, n in enumerate(blocks, start=1):
+            if index <= done:
+                continue
+            start = state
+            try:
+                state, frame = _advance(model, state, dt_arr, n, index % snapshot_every == 0, fields)
+            except BaseException:  # interrupted: keep the block already computed
+                if pending is not None:
+                    state = pending[3]
+                    finish(*pending)
+                raise
+            if pending is not None:
+                finish(*pending)
+            pending = (index, n, start, state, frame)
+        if pending is not None:
+            finish(*pending)
     except BaseException as err:
         status = f"stopped: {err}"
         raise
