@@ -63,10 +63,11 @@ def node_fields(model, u, v, t, alive=None, material=None) -> dict:
     carried = 0.5 * force * ((ve[0] + vq[:, 0]) * ex + (ve[1] + vq[:, 1]) * ey)
     rate = force * ((vq[:, 0] - ve[0]) * ex + (vq[:, 1] - ve[1]) * ey)
     per_bond = jnp.stack([carried, jnp.where(softened, 0.0, energy), jnp.where(softened, 0.0, rate),
-                          jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0)], axis=1)  # (B, 5, nx, ny)
+                          jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0),
+                          force * ex, force * ey], axis=1)  # (B, 7, nx, ny)
     first = jnp.sum(per_bond, axis=0)  # at each bond's first node
     second = sum(_shift_back(bonds, per_bond[b], b) for b in range(len(bonds.offsets)))  # at its second node
-    f = model.internal_force(u, alive, material)
+    f = bonds.fold(first[5:] - second[5:]) / V  # L(u), N/m^3: the force of the fused kernel
     body = model.body_force(t)
     pad = lambda x: jnp.pad(x, ((0, 0), (bonds.ghost_rows, 0)))  # state rows -> bond grid
     half = 0.5 * (first + second)
