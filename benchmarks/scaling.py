@@ -3,8 +3,11 @@
 * strong scaling: the default SEN (mirrored half, float64, m = 4, failure on) at eps = 2.5
   and 1.25 mm (0.625 mm with ``--fine``) on 1, 2, 4, 8 devices, and the unsharded step;
 * weak scaling: the plate widened with the device count (160 columns per device at
-  eps = 2.5 mm), 1, 2, 4, 8 devices;
-* the default run itself (``pdjax sen``, T = 560 us) unsharded, on 1 and on 2 devices;
+  eps = 2.5 mm), 1, 2, 4 devices;
+* the default run itself (``pdjax sen``, T = 560 us, compile included, no compilation
+  cache) on 1 and on 2 devices;
+* 1 against 2 devices interleaved (1, 2, 1, 2, 1, 2 at eps = 2.5 mm), so that a change
+  of the machine's load hits both alike (``--pair`` runs only this and updates the file);
 * bytes exchanged per step: each shard sends its ``R`` edge columns of ``u`` to each
   neighbour, ``2 (n - 1) R ny 2 itemsize`` bytes per step in all.
 
@@ -15,7 +18,7 @@ the GPUs present is skipped).  Every figure carries the device kind and
 core count is marked ``loaded`` (another job shared the machine).  Times: ms per step of a
 ``lax.scan`` of steps inside ``shard_map``, after a compile run, best of two.
 
-    python -m benchmarks.scaling [--quick] [--fine]
+    python -m benchmarks.scaling [--quick] [--fine] [--pair]
 
 Results: benchmarks/results/scaling.json.
 """
@@ -63,11 +66,13 @@ def child(args: dict) -> dict:
     t0 = time.perf_counter()
     state = jax.block_until_ready(run(state))
     first = time.perf_counter() - t0
-    times = []
+    from benchmarks.common import cpu_seconds
+    times, cpus = [], []
     for _ in range(2):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         state = jax.block_until_ready(run(state))
         times.append(time.perf_counter() - t0)
+        cpus.append(cpu_seconds() - c0)
     best = min(times)
     b = model.bonds
     ny = b.ny - b.ghost_rows
@@ -75,6 +80,7 @@ def child(args: dict) -> dict:
     d = args["devices"] or 1
     return {**args, "device_kind": kind, "nodes": scene.n_nodes, "grid": [b.nx, ny], "halo_columns": b.reach,
             "compile_s": round(max(first - best, 0.0), 2), "ms_per_step": round(best / n * 1e3, 4),
+            "cpu_ms_per_step": round(min(cpus) / n * 1e3, 4),
             "bytes_per_step": 2 * (d - 1) * b.reach * ny * 2 * itemsize,
             "bytes_per_step_per_device": (2 if d > 2 else d - 1) * b.reach * ny * 2 * itemsize}
 
@@ -86,7 +92,7 @@ def default_run(devices) -> dict:
         if devices:
             cmd += ["--devices", str(devices)]
         t0 = time.perf_counter()
-        out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+        out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "PDJAX_CACHE": "off"})
         wall = time.perf_counter() - t0
         if out.returncode:
             return {"devices": devices, "error": out.stderr.strip().splitlines()[-1]}
@@ -125,17 +131,34 @@ def show(row: dict, label: str) -> None:
     if "ms_per_step" in row:
         dev = row["devices"] or "unsharded"
         print(f"{label}: eps {row['horizon'] * 1e3:g} mm, grid {row['grid'][0]}x{row['grid'][1]}, devices {dev}: "
-              f"{row['ms_per_step']:.3f} ms/step, halo {row['bytes_per_step'] / 1024:.1f} KiB/step "
+              f"{row['ms_per_step']:.3f} ms/step ({row.get('cpu_ms_per_step', float('nan')):.3f} CPU), halo {row['bytes_per_step'] / 1024:.1f} KiB/step "
               f"(compile {row['compile_s']} s) on {row['device_kind']} [{load}]", flush=True)
     else:
         print(f"{label}: {row['command']}: {row['wall_s']} s for {row['steps']} steps, crack tip "
               f"{row['crack_tip_mm']} mm, on {row['device_kind']} [{load}]", flush=True)
 
 
+def pair(results: dict) -> None:
+    results["pair"] = []
+    for _ in range(3):
+        for d in (1, 2):
+            row = measured(run_child, {"horizon": 2.5e-3, "devices": d, "steps": 200})
+            show(row, "pair")
+            results["pair"].append(row)
+
+
 def main(argv) -> None:
+    if "--pair" in argv:
+        with open(OUT) as f:
+            results = json.load(f)
+        pair(results)
+        with open(OUT, "w") as f:
+            json.dump(results, f, indent=1)
+        print(f"wrote {OUT}")
+        return
     quick, fine = "--quick" in argv, "--fine" in argv
     counts = (1, 2) if quick else (1, 2, 4, 8)
-    horizons = {2.5e-3: 200, 1.25e-3: 40}
+    horizons = {2.5e-3: 200, 1.25e-3: 30}
     if fine:
         horizons[0.625e-3] = 10
     import jax
@@ -146,14 +169,15 @@ def main(argv) -> None:
             row = measured(run_child, {"horizon": horizon, "devices": d, "steps": steps})
             show(row, "strong")
             results["strong"].append(row)
-    for d in counts:
+    for d in counts[:3]:
         row = measured(run_child, {"horizon": 2.5e-3, "devices": d, "steps": 100, "width": 0.1 * d})
         show(row, "weak")
         results["weak"].append(row)
-    for d in (0, 1, 2):
+    for d in (1, 2):
         row = measured(default_run, d)
         show(row, "default run")
         results["default_run"].append(row)
+    pair(results)
     os.makedirs(os.path.dirname(OUT), exist_ok=True)
     with open(OUT, "w") as f:
         json.dump(results, f, indent=1)
