@@ -23,9 +23,10 @@ from pdjax.dynamics.stepper import initial_state, rollout  # noqa: E402
 from pdjax.parallel import stepping  # noqa: E402
 from pdjax.parallel.domain import STATE  # noqa: E402
 
-#: The coarse SEN (eps = 10 mm, m = 4: 40 columns) loaded 30x faster than the paper's, so
-#: that bonds fail within 100 us (1,386 of them by then) and the run takes 140 steps.
-SCENE = dict(horizon=0.01, m=4, f0=3e11, ramp_time=50e-6)
+#: The coarse SEN (eps = 10 mm, m = 3: 30 columns, a halo of 2) loaded 30x faster than the
+#: paper's, so that bonds fail within 100 us (432 of them by then) in 125 steps.  m = 3 has
+#: 12 offsets against m = 4's 22: every program compiles 2 to 3 times faster.
+SCENE = dict(horizon=0.01, m=3, f0=3e11, ramp_time=50e-6)
 RUN = dict(t_end=100e-6, dt="auto", save_every=20e-6, progress=False)
 
 
@@ -36,8 +37,8 @@ def rel(a, b):
 
 def force_checks(out):
     """Sharded force of a random u (and a random set of broken bonds) against the global
-    kernel: the mirrored half on 3 devices (40 columns padded to 3 x 14), the full domain on 4,
-    and on 1 (a one-shard mesh: zero halos, no exchange)."""
+    kernel: the mirrored half on 3 devices (3 x 10 columns), the full domain on 4 (30 columns
+    padded to 4 x 8) and on 1 (a one-shard mesh: zero halos, no exchange)."""
     rng = np.random.default_rng(0)
     for name, symmetric, n in (("half", True, 3), ("full", False, 4), ("one", False, 1)):
         model = pdjax.sen(symmetric=symmetric, **SCENE).model
@@ -72,7 +73,7 @@ def halo_alive_mismatch(plan, sharded_alive, global_alive):
 def run_checks(out, tmp):
     scene = pdjax.sen(symmetric=True, **SCENE)
     whole = pdjax.simulate(scene, out=f"{tmp}/whole.h5", **RUN)
-    sharded = pdjax.simulate(scene, devices=3, **RUN)
+    sharded = pdjax.simulate(scene, devices=4, **RUN)  # 30 columns padded to 4 x 8
     out["failed_bonds"] = int(whole.series["failed_bonds"][-1])
     out["run_u"] = rel(sharded.snapshots["u"], whole.snapshots["u"])
     out["run_v"] = rel(sharded.snapshots["v"], whole.snapshots["v"])
@@ -86,8 +87,8 @@ def run_checks(out, tmp):
     out["run_failed_equal"] = bool(np.array_equal(sharded.snapshots["failed"], whole.snapshots["failed"]))
 
     # the halo copies of the failure mask agree with their owners (the same calls as the
-    # 3-device run's, so no new compile)
-    plan = parallel.ShardPlan(scene.model, 3)
+    # 4-device run's, so no new compile)
+    plan = parallel.ShardPlan(scene.model, 4)
     dt = jnp.asarray(whole.attrs["dt"])
     s = parallel.initial_state(plan)
     per_save = int(whole.series["step"][1])
@@ -95,7 +96,7 @@ def run_checks(out, tmp):
         s, _, _ = parallel.advance(plan, s, dt, per_save, True, pdjax.io.hdf5.SNAPSHOTS)
     out["halo_mismatch"], out["halo_broken_checked"] = halo_alive_mismatch(plan, s.alive, whole.state.alive)
 
-    # a run checkpointed on 2 devices resumes on 3, and unsharded
+    # a run checkpointed on 2 devices resumes on 4, and unsharded
     kw = dict(RUN, checkpoint_every=1)
     real, calls = stepping.advance, []
 
@@ -105,7 +106,7 @@ def run_checks(out, tmp):
             raise KeyboardInterrupt("session ended")
         return real(*args, **kwargs)
 
-    for name, devices in (("resume_3", 3), ("resume_1", None)):
+    for name, devices in (("resume_4", 4), ("resume_1", None)):
         path = f"{tmp}/{name}.h5"
         calls.clear()
         stepping.advance = flaky
@@ -126,9 +127,8 @@ def run_checks(out, tmp):
 
 
 def gradient_check(out):
-    """d(final strain + kinetic energy)/d(c, beta) through 20 steps with failure on, at
-    m = 3 (12 offsets, a halo of 2 columns: the reverse pass compiles 3x faster than m = 4)."""
-    scene = pdjax.sen(symmetric=True, **{**SCENE, "m": 3})
+    """d(final strain + kinetic energy)/d(c, beta) through 20 steps with failure on."""
+    scene = pdjax.sen(symmetric=True, **SCENE)
     model = scene.model
     dt = 0.7e-6
     plan = parallel.ShardPlan(model, 2)

@@ -4,8 +4,9 @@ This process has started JAX with one CPU device, so the measurements run in sub
 with emulated devices: ``sharding_checks.py`` (4 CPU devices, float64, one process: every
 compile is paid once) and ``sharding_worker.py`` (2 processes on localhost, 2 CPU devices
 each, ``jax.distributed`` with gloo collectives).  The tests below assert on what they
-measure.  Scene: the coarse SEN (eps = 10 mm, m = 4, 40 x 64 bond grid), loaded fast enough
-that 1,386 bonds fail within 100 us (a run at eps = 2.5 mm would take minutes here).
+measure.  Scene: the coarse SEN (eps = 10 mm, m = 3, a 30 x 48 bond grid), loaded fast
+enough that 432 bonds fail within 100 us (a run at eps = 2.5 mm would take minutes here).
+The two subprocesses run side by side (the fixture starts the 2-process run first).
 """
 
 import json
@@ -26,14 +27,32 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 TOL_FORCE, TOL_RUN = 1e-12, 1e-10
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
 @pytest.fixture(scope="module")
 def measured(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sharding")
-    proc = subprocess.run([sys.executable, os.path.join(HERE, "sharding_checks.py"), str(tmp)],
-                          capture_output=True, text=True, timeout=1200, cwd=HERE)
+    out, port = str(tmp / "multi.h5"), _free_port()
+    workers = [subprocess.Popen([sys.executable, os.path.join(HERE, "sharding_worker.py"), str(port), str(k), out],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=HERE)
+               for k in range(2)]
+    try:
+        proc = subprocess.run([sys.executable, os.path.join(HERE, "sharding_checks.py"), str(tmp)],
+                              capture_output=True, text=True, timeout=1200, cwd=HERE)
+        logs = [w.communicate(timeout=900)[0] for w in workers]
+    finally:
+        for w in workers:
+            if w.poll() is None:
+                w.kill()
     assert proc.returncode == 0, proc.stderr[-4000:]
     line = [x for x in proc.stdout.splitlines() if x.startswith("RESULTS ")][-1]
-    return json.loads(line[len("RESULTS "):]), tmp
+    m = json.loads(line[len("RESULTS "):])
+    m["workers"] = [(w.returncode, log) for w, log in zip(workers, logs)]
+    return m, tmp
 
 
 def test_sharded_force_equals_unsharded(measured):
@@ -44,7 +63,7 @@ def test_sharded_force_equals_unsharded(measured):
 
 def test_sharded_sen_run_with_failure_equals_unsharded(measured):
     m, _ = measured
-    assert m["failed_bonds"] > 1000  # failure is exercised
+    assert m["failed_bonds"] > 300  # failure is exercised
     for key in ("run_u", "run_v", "run_damage", "run_series", "run_residual"):
         assert m[key] <= TOL_RUN, (key, m[key])
     assert m["run_alive_equal"] and m["run_failed_equal"]
@@ -70,9 +89,9 @@ def test_compiled_sharded_step_has_halo_exchange_and_no_gather(measured):
     assert m["hlo_all-reduce"] >= 1  # the frame's psum/pmax
 
 
-def test_checkpoint_on_two_devices_resumes_on_three_and_on_one(measured):
+def test_checkpoint_on_two_devices_resumes_on_four_and_on_one(measured):
     m, _ = measured
-    for name in ("resume_3", "resume_1"):
+    for name in ("resume_4", "resume_1"):
         # the third save interval's dispatch was interrupted while the second was in flight:
         # t = 0 and the first frame were saved, with the checkpoint after the first
         assert m[f"{name}_frames_before"] == 2
@@ -86,22 +105,12 @@ def test_too_many_devices_is_a_clear_error(measured):
     assert "8 devices asked for" in msg and "4 cpu device" in msg and "XLA_FLAGS" in msg
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("localhost", 0))
-        return s.getsockname()[1]
-
-
 def test_two_processes_each_with_two_devices(measured):
     """``jax.distributed`` on localhost (gloo): each process writes its part; the joined
     parts equal the unsharded run."""
-    _, tmp = measured
-    out, port = str(tmp / "multi.h5"), _free_port()
-    procs = [subprocess.Popen([sys.executable, os.path.join(HERE, "sharding_worker.py"), str(port), str(k), out],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=HERE)
-             for k in range(2)]
-    logs = [p.communicate(timeout=600)[0] for p in procs]
-    assert all(p.returncode == 0 for p in procs), "\n".join(x[-3000:] for x in logs)
+    m, tmp = measured
+    out = str(tmp / "multi.h5")
+    assert all(rc == 0 for rc, _ in m["workers"]), "\n".join(log[-3000:] for _, log in m["workers"])
     parts = [pdjax.read_results(parallel.run.part_path(out, k)) for k in range(2)]
     assert parts[0].attrs["node_stop"] == parts[1].attrs["node_start"]  # one writer per process, disjoint nodes
     joined, whole = read_parts(out), pdjax.read_results(str(tmp / "whole.h5"))
