@@ -127,7 +127,8 @@ def run_checks(out, tmp):
 
 
 def gradient_check(out):
-    """d(final strain + kinetic energy)/d(c, beta) through 20 steps with failure on."""
+    """d(sum of the final u^2)/d(c, beta) through 20 steps with failure on (no frame in the
+    loop: the reverse pass is what is compared, and it compiles faster without one)."""
     scene = pdjax.sen(symmetric=True, **SCENE)
     model = scene.model
     dt = 0.7e-6
@@ -135,24 +136,20 @@ def gradient_check(out):
     s0 = parallel.initial_state(plan)
     g0 = initial_state(model)
     n_inner, n_outer = 10, 2
-    from pdjax.dynamics import diagnostics
 
     def unsharded(params):
         mdl = model.with_parameters(c=params[0], beta=params[1])
-        frame = lambda m, s: diagnostics.frame(m, s, dt, False)
-        _, fr = rollout(mdl, g0, dt, n_inner, n_outer, frame)
-        return fr["strain_energy"][-1] + fr["kinetic_energy"][-1]
+        return jnp.sum(rollout(mdl, g0, dt, n_inner, n_outer)[0].u ** 2)
 
     def sharded(params):
         mdl = plan.model.with_parameters(c=params[0], beta=params[1])
-        _, series = parallel.rollout(plan, s0, dt, n_inner, n_outer, model=mdl)
-        return series["strain_energy"][-1] + series["kinetic_energy"][-1]
+        return jnp.sum(parallel.rollout(plan, s0, dt, n_inner, n_outer, model=mdl, series=False)[0].u ** 2)
 
     p = jnp.asarray([float(model.material.c) * 1.01, float(model.material.beta) * 0.99])
     va, ga = jax.jit(jax.value_and_grad(unsharded))(p)
     vb, gb = jax.jit(jax.value_and_grad(sharded))(p)
     out["grad_value"] = rel(vb, va)
-    out["grad"] = rel(gb, ga)
+    out["grad"] = max(rel(gb[i], ga[i]) for i in range(2))  # each parameter on its own scale
     out["grad_norm"] = float(jnp.max(jnp.abs(ga)))
 
 

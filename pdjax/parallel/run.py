@@ -32,7 +32,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics import diagnostics
 from ..dynamics.cracks import crack_speed
 from ..dynamics.simulate import (ENERGY_BLOWUP_FACTOR, CrackTracker, SimulationError, _positive, _progress,
                                  _resumable, resolve_time_step)

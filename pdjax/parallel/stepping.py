@@ -173,24 +173,24 @@ def initial_state(plan: ShardPlan, model=None, compensated: bool | None = None) 
 
 
 @eqx.filter_jit
-def _roll(plan, model, state, material, dt, n_inner: int, n_outer: int, checkpoint: bool):
+def _roll(plan, model, state, material, dt, n_inner: int, n_outer: int, checkpoint: bool, series: bool):
     def local(model, state, material, dt):
-        frame_fn = lambda m, s: frame(m, s, dt, False)[0]
-        s, series = _rollout(model, _local(state), dt, n_inner, n_outer, frame_fn, material, checkpoint)
-        return _global(s), series
+        frame_fn = (lambda m, s: frame(m, s, dt, False)[0]) if series else None
+        s, out = _rollout(model, _local(state), dt, n_inner, n_outer, frame_fn, material, checkpoint)
+        return _global(s), out
     return _sharded(plan, local, model, state, (plan.state_specs(state), REPLICATED), material, dt)
 
 
 def rollout(plan: ShardPlan, state: State, dt, n_inner: int, n_outer: int, model=None, material=None,
-            checkpoint: bool = False):
+            checkpoint: bool = False, series: bool = True):
     """``stepper.rollout`` across shards: ``(state, series)``, ``series`` stacking the
-    sharded frame's scalars after each block.  Differentiable in ``model``'s and
+    sharded frame's scalars after each block (None with ``series=False``).  Differentiable in ``model``'s and
     ``material``'s leaves (``jax.grad`` through ``shard_map``: the halo ``ppermute``s
     transpose to the reverse exchange, replicated parameters' cotangents are summed)."""
     model = plan.model if model is None else model
     material = model.material if material is None else material
     dt = jnp.asarray(dt, jnp.asarray(material.c).dtype)
-    return _roll(_Static(plan), model, state, material, dt, n_inner, n_outer, checkpoint)
+    return _roll(_Static(plan), model, state, material, dt, n_inner, n_outer, checkpoint, series)
 
 
 @eqx.filter_jit
