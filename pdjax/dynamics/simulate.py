@@ -246,20 +246,24 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         status = f"stopped: {err}"
         raise
     finally:
-        if bar is not None:
-            bar.close()
-        result.series = {k: np.asarray(v) for k, v in result.series.items()}
-        result.series["crack_speed"] = crack_speed(result.series["t"], result.series["crack_length"])
-        result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
-        result.state = state
-        if writer is not None:
-            spent = time.perf_counter() - t_start
-            previous_wall = float(writer.file.attrs.get("wall_s", 0.0)) if done else 0.0
-            writer.close(status, {"wall_s": spent + previous_wall},
-                         {"crack_speed": result.series["crack_speed"]})
-            if xdmf:
-                write_xdmf(out)
+        close_run(result, state, writer, bar, status, time.perf_counter() - t_start, bool(done), out, xdmf)
     return result
+
+
+def close_run(result, state, writer, bar, status: str, spent: float, resumed: bool, out, xdmf: bool) -> None:
+    """The end of a run, finished or stopped: series and snapshots as arrays, the crack
+    speed, the file's status and wall time (summed over resumed parts), the XDMF."""
+    if bar is not None:
+        bar.close()
+    result.series = {k: np.asarray(v) for k, v in result.series.items()}
+    result.series["crack_speed"] = crack_speed(result.series["t"], result.series["crack_length"])
+    result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
+    result.state = state
+    if writer is not None:
+        previous_wall = float(writer.file.attrs.get("wall_s", 0.0)) if resumed else 0.0
+        writer.close(status, {"wall_s": spent + previous_wall}, {"crack_speed": result.series["crack_speed"]})
+        if xdmf:
+            write_xdmf(out)
 
 
 class CrackTracker:

@@ -32,13 +32,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.cracks import crack_speed
 from ..dynamics.simulate import (ENERGY_BLOWUP_FACTOR, CrackTracker, SimulationError, _positive, _progress,
-                                 _resumable, resolve_time_step)
+                                 _resumable, close_run, resolve_time_step)
 from ..dynamics.stepper import State
 from ..io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, Result, ResultsWriter, check_writable,
                        read_checkpoint, read_results)
-from ..io.xdmf import write_xdmf
 from . import stepping
 from .domain import ShardPlan
 
@@ -220,17 +218,6 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
         status = f"stopped: {err}"
         raise
     finally:
-        if bar is not None:
-            bar.close()
-        result.series = {k: np.asarray(v) for k, v in result.series.items()}
-        result.series["crack_speed"] = crack_speed(result.series["t"], result.series["crack_length"])
-        result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
-        result.state = None if multi else jax.tree_util.tree_map(jnp.asarray, plan.gather_state(sstate))
-        if writer is not None:
-            spent = time.perf_counter() - t_start
-            previous_wall = float(writer.file.attrs.get("wall_s", 0.0)) if done else 0.0
-            writer.close(status, {"wall_s": spent + previous_wall},
-                         {"crack_speed": result.series["crack_speed"]})
-            if xdmf:
-                write_xdmf(path)
+        state = None if multi else jax.tree_util.tree_map(jnp.asarray, plan.gather_state(sstate))
+        close_run(result, state, writer, bar, status, time.perf_counter() - t_start, bool(done), path, xdmf)
     return result
