@@ -50,29 +50,10 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> di
     soft_node = bonds.node_any(soft)
     strain = energy_from_strain(S, bonds, mat, state.alive)
     kinetic = 0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2)
-    if state.alive is not None:
-        broken = bonds.valid & ~state.alive
-        failed = jnp.sum(broken)
-        fracture = mat.c * -jnp.expm1(-0.5 * model.k**2) * jnp.sum(jnp.where(broken, bonds.coef, 0.0))
-    else:
-        failed = jnp.zeros((), jnp.int32)
-        fracture = jnp.zeros((), strain.dtype)
-    scale = bonds.energy_scale  # a mirrored half reports the whole body
-    strain, kinetic, fracture = scale * strain, scale * kinetic, scale * fracture
-    work = scale * state.work
-    out = {
-        "t": state.step * jnp.asarray(dt, strain.dtype),
-        "step": state.step,
-        "kinetic_energy": kinetic,
-        "strain_energy": strain,
-        "fracture_energy": fracture,
-        "external_work": work,
-        "energy_residual": kinetic + strain + fracture - work,
-        "failed_bonds": failed,
-        "softened_nodes": jnp.sum(soft_node),
-        "finite": jnp.all(jnp.isfinite(state.u)) & jnp.all(jnp.isfinite(state.v)),
-        "softening": bonds.node_values(soft_node),
-    }
+    failed, fracture = broken_bonds(model, bonds.valid, state.alive, strain.dtype)
+    out = energy_series(model, state, dt, kinetic, strain, fracture, state.work, failed, jnp.sum(soft_node),
+                        jnp.all(jnp.isfinite(state.u)) & jnp.all(jnp.isfinite(state.v)))
+    out["softening"] = bonds.node_values(soft_node)
     if model.line_tip:
         out["crack_tip"] = jnp.max(jnp.where(soft_node & bonds.near_line, bonds.x1, model.crack_origin))
         out["centreline_tip"] = jnp.max(jnp.where(bonds.node_any(soft & bonds.crossing), bonds.x1,
@@ -90,6 +71,28 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> di
                            else jnp.zeros_like(soft_node))
             out["failed"] = bonds.node_values(failed_node)
     return out
+
+
+def broken_bonds(model, valid, alive, dtype, total=jnp.sum):
+    """``(number of broken bonds, the energy they held when they broke)`` over ``valid``
+    slots (``total``: the sum, or a sum across shards)."""
+    if alive is None:
+        return jnp.zeros((), jnp.int32), jnp.zeros((), dtype)
+    broken = valid & ~alive
+    coef = model.bonds.coef
+    return total(jnp.sum(broken)), model.material.c * -jnp.expm1(-0.5 * model.k**2) * total(
+        jnp.sum(jnp.where(broken, coef, 0.0)))
+
+
+def energy_series(model, state, dt, kinetic, strain, fracture, work, failed, softened, finite) -> dict:
+    """The series of every frame from the integrated part's sums (a mirrored half reports the
+    whole body: ``bonds.energy_scale``)."""
+    scale = model.bonds.energy_scale
+    strain, kinetic, fracture, work = scale * strain, scale * kinetic, scale * fracture, scale * work
+    return {"t": state.step * jnp.asarray(dt, strain.dtype), "step": state.step, "kinetic_energy": kinetic,
+            "strain_energy": strain, "fracture_energy": fracture, "external_work": work,
+            "energy_residual": kinetic + strain + fracture - work, "failed_bonds": failed,
+            "softened_nodes": softened, "finite": finite}
 
 
 def _probes(model, state) -> dict:

@@ -52,29 +52,10 @@ def frame(model, state: State, dt, snapshot: bool = True, fields=diagnostics.SNA
     alive = None if state.alive is None else own(state.alive)
     strain = psum(energy_from_strain(own(S), own_bonds, mat, alive))
     kinetic = psum(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
-    if alive is not None:
-        broken = own_bonds.valid & ~alive
-        failed = psum(jnp.sum(broken))
-        fracture = mat.c * -jnp.expm1(-0.5 * model.k**2) * psum(jnp.sum(jnp.where(broken, bonds.coef, 0.0)))
-    else:
-        failed = jnp.zeros((), jnp.int32)
-        fracture = jnp.zeros((), strain.dtype)
-    scale = bonds.energy_scale
-    strain, kinetic, fracture = scale * strain, scale * kinetic, scale * fracture
-    work = scale * psum(state.work)
+    failed, fracture = diagnostics.broken_bonds(model, own_bonds.valid, alive, strain.dtype, psum)
     bad = jnp.sum(~jnp.isfinite(state.u)) + jnp.sum(~jnp.isfinite(state.v))
-    series = {
-        "t": state.step * jnp.asarray(dt, strain.dtype),
-        "step": state.step,
-        "kinetic_energy": kinetic,
-        "strain_energy": strain,
-        "fracture_energy": fracture,
-        "external_work": work,
-        "energy_residual": kinetic + strain + fracture - work,
-        "failed_bonds": failed,
-        "softened_nodes": psum(jnp.sum(soft_node)),
-        "finite": psum(bad) == 0,
-    }
+    series = diagnostics.energy_series(model, state, dt, kinetic, strain, fracture, psum(state.work), failed,
+                                       psum(jnp.sum(soft_node)), psum(bad) == 0)
     if model.line_tip:
         pmax = lambda x: jax.lax.pmax(x, AXIS)
         series["crack_tip"] = pmax(jnp.max(jnp.where(soft_node & bonds.near_line, bonds.x1, model.crack_origin)))
