@@ -155,14 +155,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         if saved is not None:
             arrays, done = saved
             state = _state_from(state, arrays)
-            for k in result.series:
-                result.series[k] = list(previous.series[k][:done + 1])
-            tracker.resume(result.series["crack_tips"], result.series["crack_tip_ids"])
-            t_last = result.series["t"][-1]
-            keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
-            for k in result.snapshots:
-                saved_k = previous.snapshots.get(k)
-                result.snapshots[k] = list(np.asarray(saved_k)[keep]) if saved_k is not None and keep.size else []
+            restore_frames(result, previous, done, tracker)
     if out is None:
         writer = None
     else:
@@ -208,12 +201,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
                 raise SimulationError(f"the state became NaN/Inf at step {bad} (t = {bad * dt * 1e6:.4f} us); "
                                       f"frames up to t = {int(start.step) * dt * 1e6:.4f} us are saved")
             row = record(frame, index)
-            total = row["kinetic_energy"] + row["strain_energy"] + row["fracture_energy"]
-            budget = ENERGY_BLOWUP_FACTOR * max(abs(row["external_work"]) + e0, 1e-12)
-            if total > budget:
-                raise SimulationError(f"energy blow-up at step {row['step']} (t = {row['t'] * 1e6:.4f} us): "
-                                      f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
-                                      f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
+            check_energy(row, e0)
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
                 writer.checkpoint(block_state, index)
             if bar is not None:
@@ -248,6 +236,31 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     finally:
         close_run(result, state, writer, bar, status, time.perf_counter() - t_start, bool(done), out, xdmf)
     return result
+
+
+def restore_frames(result, previous, done: int, tracker) -> None:
+    """Resuming: the series of the first ``done`` frames and the snapshots up to them, from the
+    previous part's file; the crack tracker continues its tip ids."""
+    for k in result.series:
+        result.series[k] = list(previous.series[k][:done + 1])
+    if tracker is not None:
+        tracker.resume(result.series["crack_tips"], result.series["crack_tip_ids"])
+    t_last = result.series["t"][-1]
+    keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
+    for k in result.snapshots:
+        saved_k = previous.snapshots.get(k)
+        result.snapshots[k] = list(np.asarray(saved_k)[keep]) if saved_k is not None and keep.size else []
+
+
+def check_energy(row: dict, e0: float) -> None:
+    """Stop on energy blow-up: ``K + PD + fracture`` above ``ENERGY_BLOWUP_FACTOR`` times the
+    energy put in (``e0`` at rest plus the external work)."""
+    total = row["kinetic_energy"] + row["strain_energy"] + row["fracture_energy"]
+    budget = ENERGY_BLOWUP_FACTOR * max(abs(row["external_work"]) + e0, 1e-12)
+    if total > budget:
+        raise SimulationError(f"energy blow-up at step {row['step']} (t = {row['t'] * 1e6:.4f} us): "
+                              f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
+                              f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
 
 
 def close_run(result, state, writer, bar, status: str, spent: float, resumed: bool, out, xdmf: bool) -> None:

@@ -32,8 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.simulate import (ENERGY_BLOWUP_FACTOR, CrackTracker, SimulationError, _positive, _progress,
-                                 _resumable, close_run, resolve_time_step)
+from ..dynamics.simulate import (CrackTracker, SimulationError, _positive, _progress, _resumable,
+                                 check_energy, close_run, resolve_time_step, restore_frames)
 from ..dynamics.stepper import State
 from ..io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, Result, ResultsWriter, check_writable,
                        read_checkpoint, read_results)
@@ -133,14 +133,7 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
             restored = {k: None if getattr(template, k) is None else np.asarray(arrays[k], getattr(template, k).dtype)
                         for k in CHECKPOINT}
             sstate = plan.shard_state(State(**restored))
-            for k in result.series:
-                result.series[k] = list(previous.series[k][:done + 1])
-            tracker.resume(result.series["crack_tips"], result.series["crack_tip_ids"])
-            t_last = result.series["t"][-1]
-            keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
-            for k in result.snapshots:
-                saved_k = previous.snapshots.get(k)
-                result.snapshots[k] = list(np.asarray(saved_k)[keep]) if saved_k is not None and keep.size else []
+            restore_frames(result, previous, done, tracker)
     writer = None
     if path is not None:
         writer = ResultsWriter(path, attrs, positions, volumes, series_keys, fields,
@@ -188,12 +181,7 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
                                       f"(t = {start_step * dt * 1e6:.4f} to {(start_step + n) * dt * 1e6:.4f} us); "
                                       f"frames up to t = {start_step * dt * 1e6:.4f} us are saved")
             row = record(series, nodes, index, snapshot)
-            total = row["kinetic_energy"] + row["strain_energy"] + row["fracture_energy"]
-            budget = ENERGY_BLOWUP_FACTOR * max(abs(row["external_work"]) + e0, 1e-12)
-            if total > budget:
-                raise SimulationError(f"energy blow-up at step {row['step']} (t = {row['t'] * 1e6:.4f} us): "
-                                      f"K + PD + fracture = {total:.4g} J/m exceeds {ENERGY_BLOWUP_FACTOR} x "
-                                      f"the energy put in ({budget / ENERGY_BLOWUP_FACTOR:.4g} J/m)")
+            check_energy(row, e0)
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
                 writer.checkpoint(plan.gather_state(block_state), index)
             if bar is not None:
