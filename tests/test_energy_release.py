@@ -117,9 +117,9 @@ def test_lefm_functions_at_rest_and_at_the_rayleigh_speed():
 
 
 def test_dynamic_opening_and_energy_release_rate_agree_with_freund():
-    """Freund (1990), eq. 5.3.10: G = (1 - nu^2)/E A_I(V) K^2 and, from the same near-tip
-    field, G = V^2 alpha_l (1 + nu) / (E c_s^2 D) K^2 ... written through the opening:
-    the two must give one G for the opening of a crack at any speed."""
+    """``(1 - nu^2)/E A_I(V) K^2`` equals the paper's form of the dynamic flux, eq. (5.11),
+    ``(1 + nu)/E V^2/(c_s^2 D) alpha_l K^2`` (``(1 + nu)/E = 1/(2 mu)``), and the opening
+    of the running-crack field, written out here, gives back ``K``."""
     E, rho, nu = 3.24e9, 1200.0, 0.25
     w = lefm.wave_speeds(E, rho, nu)
     for frac in (0.1, 0.4, 0.8):
@@ -128,7 +128,7 @@ def test_dynamic_opening_and_energy_release_rate_agree_with_freund():
         a_s2 = 1 - (V / w["c_s"]) ** 2
         D = 4 * a_l * math.sqrt(a_s2) - (1 + a_s2) ** 2
         K = 1e6
-        G_direct = V**2 * a_l / (2 * w["mu"] * w["c_s"] ** 2 * D) * K**2  # Freund's G = A_I(V) K^2 / (2 mu) form... (1-nu^2)/E = (1-nu)/(2 mu)
+        G_direct = V**2 * a_l / (2 * w["mu"] * w["c_s"] ** 2 * D) * K**2
         assert lefm.energy_release_rate(K, V, E, rho, nu) == pytest.approx(G_direct, rel=1e-12)
         A_open = 2 * K / w["mu"] * math.sqrt(2 / math.pi) * (1 - a_s2) * a_l / D
         assert lefm.stress_intensity_from_opening(A_open, V, E, rho, nu) == pytest.approx(K, rel=1e-12)
