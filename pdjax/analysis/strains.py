@@ -70,9 +70,16 @@ def strain_conditions(path, t: float) -> dict:
     eps, h, l0 = run.horizon, run.h, run.notch_length
     scene = scene_of(run.attrs)
     bonds, S, soft, valid = _bond_arrays(scene, u)
-    state = lambda node_values: np.asarray(bonds.to_state(jnp.asarray(node_values[:, None] * np.ones((1, 2)))))[0]
-    sz = state(sz_nodes.astype(float)) > 0.5  # (nx, ny) state rows
-    x1 = state(np.asarray(scene.positions)[:, 0])
+    index = np.asarray(bonds.index)
+
+    def state(node_values):  # (N,) node values on the state grid (nx, ny), in float64 numpy
+        out = np.zeros(bonds.state_shape[1:], np.asarray(node_values).dtype)
+        out[index[0], index[1]] = node_values
+        return out
+
+    sz = state(sz_nodes)  # (nx, ny) state rows
+    x1 = state(np.asarray(scene.positions, float)[:, 0])
+    tol = 0.25 * h  # the tip and the bounds fall on node positions (the tip rounded in float32)
     G = bonds.ghost_rows
     pad = lambda a: np.pad(a, ((0, 0), (G, 0)))
     szb, x1b = pad(sz), pad(x1)  # bond grid (ghost rows: no SZ there, they are images)
@@ -90,7 +97,7 @@ def strain_conditions(path, t: float) -> dict:
         return p[R + dx:R + dx + nx, dy:dy + ny]
 
     touch = np.stack([szb | second(szb, b) for b in range(len(bonds.offsets))])
-    behind = np.stack([(szb & (x1b <= tip - eps)) | (second(szb & (x1b <= tip - eps), b))
+    behind = np.stack([(szb & (x1b <= tip - eps + tol)) | (second(szb & (x1b <= tip - eps + tol), b))
                        for b in range(len(bonds.offsets))])
     share = np.broadcast_to(np.asarray(bonds.share), S.shape)  # crossing slots of a mirrored half: 1/2 ...
     count = lambda m: float(np.sum(np.where(m, np.where(crossing, 1.0, share), 0.0)))  # ... counted once here
@@ -114,17 +121,15 @@ def strain_conditions(path, t: float) -> dict:
     r = np.array([math.hypot(dx, dy) * h for dx, dy in bonds.offsets])
     coef = np.asarray(bonds.weights) / 2 * r / h**2  # J/(eps^3 pi) h^2 Vbar r per slot (weights carry 2)
     mean_strain = _node_field(bonds, np.where(valid, S, 0.0) * coef[:, None, None])
-    row = 0 if G else int(np.argmin(np.abs(np.asarray(scene.positions)[:, 1] - 0.5 * h)))
     if G:
-        sel = sz[:, 0] & (x1[:, 0] >= l0 + eps) & (x1[:, 0] <= tip - eps)
+        sel = sz[:, 0] & (x1[:, 0] >= l0 + eps - tol) & (x1[:, 0] <= tip - eps + tol)
         s_line, u2_line = mean_strain[:, 0][sel], state(np.asarray(u)[:, 1])[:, 0][sel]
     else:
         pos = np.asarray(scene.positions)
-        idx = np.nonzero((np.abs(pos[:, 1] - 0.5 * h) < 0.25 * h) & sz_nodes & (pos[:, 0] >= l0 + eps)
-                         & (pos[:, 0] <= tip - eps))[0]
+        idx = np.nonzero((np.abs(pos[:, 1] - 0.5 * h) < 0.25 * h) & sz_nodes & (pos[:, 0] >= l0 + eps - tol)
+                         & (pos[:, 0] <= tip - eps + tol))[0]
         ms_nodes = np.asarray(bonds.from_state(jnp.asarray(np.stack([mean_strain, mean_strain]))))[:, 0]
         s_line, u2_line = ms_nodes[idx], np.asarray(u)[idx, 1]
-    del row
     if len(s_line):
         out.update(mean_strain_min=float(s_line.min()), mean_strain_mean=float(s_line.mean()),
                    alpha_min=float(eps * s_line.min()), alpha_mean=float(eps * s_line.mean()),
