@@ -11,8 +11,8 @@ import time
 import numpy as np
 
 #: The default run: the paper's problem at eps = 2.5 mm, m = 4, to T = 560 us, on the mirrored
-#: half domain with dt = "auto" (0.4 x the stability limit, 0.189 us here): the fastest
-#: float64 setting whose crack-tip history matches the paper's dt = 0.02 us
+#: half domain with dt = "auto" (0.4 x the stability limit, 0.189 us here), in float32: the
+#: fastest setting whose crack-tip history matches the paper's dt = 0.02 us
 #: (benchmarks/accuracy.py; README, "Default run").  --full-domain --dt 2e-8 gives the
 #: paper's settings.
 DEFAULT_DT = "auto"
@@ -42,7 +42,8 @@ def _sen_parser(sub):
     p.add_argument("--failure", default="on", choices=["on", "off"], help="bond failure at k S_c")
     p.add_argument("--k", type=float, default=10.0, help="failure threshold factor (default 10)")
     p.add_argument("--layout", default="stencil", choices=["stencil", "padded"])
-    p.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    p.add_argument("--precision", default="float32", choices=["float64", "float32"],
+                   help="default float32: on this problem its tips equal float64's and u agrees to 2.5e-7")
     p.add_argument("--notch", default="slit", choices=["slit", "rectangle", "rounded"],
                    help="slit (default): a pre-crack line on x2 = 0; rectangle: width 2 eps, nodes "
                         "removed; rounded: width 2 eps with a semicircular tip")
