@@ -334,9 +334,24 @@ def test_study_of_two_coarse_horizons(tmp_path):
         assert n["fraction"] > 0.9
     assert pair["tip_ahead"]["fraction"] > 0.9
     assert pair["tip_ahead"]["largest_violation"] <= coarse["h"]
-    assert all(coarse["at"][k]["tip"] >= fine["at"][k]["tip"] for k in ("460us", "520us"))
+    # the larger horizon's tip is ahead, up to its own cell (at 520 us both reach the far edge,
+    # where the coarse grid's last node is half a coarse cell from it)
+    assert all(coarse["at"][k]["tip"] + coarse["h"] / 2 >= fine["at"][k]["tip"] for k in ("460us", "520us"))
     d = s["convergence"]["pairs"][0]["distance"]
     assert all(0 < v["relative"] < 1 for v in d.values())
+    # the run's energy accounting holds up: the softened-bond energy per unit crack extension
+    # is of the order of the lattice's Gc even on these coarse grids
+    # (eps = 20 mm has no propagation window: it ends 4 eps = 80 mm from the far edge)
+    fine_k = s["kinetic_relation"][1]
+    assert fine_k["horizon"] == 10e-3 and 0.5 < fine_k["softened_energy_per_extension_over_Gc"] < 2.0
     from pdjax.analysis.plotting import plot_study
     paths = plot_study(str(tmp_path))
-    assert len(paths) >= 4 and all(p.endswith(".png") for p in paths)
+    assert len(paths) >= 5 and all(p.endswith(".png") for p in paths)
+    # the reduced study reads back with the same table at the snapshot times it keeps
+    from pdjax.analysis.study import reduce_study
+    small = reduce_study(str(tmp_path), str(tmp_path / "reduced"))
+    r = H.summarize(small)
+    for a, b in zip(s["runs"], r["runs"]):
+        assert b["at"]["520us"]["tip"] == a["at"]["520us"]["tip"]
+        assert b["at"]["520us"]["thickness_over_eps"] == pytest.approx(a["at"]["520us"]["thickness_over_eps"], abs=1e-9)
+        assert b["V_max"] == a["V_max"]
