@@ -88,19 +88,11 @@ def strain_conditions(path, t: float) -> dict:
         x1b[:, :G] = x1[:, :G][:, ::-1]
     crossing = np.broadcast_to(np.asarray(bonds.crossing), S.shape) & valid
     same = valid & ~crossing
-    R = bonds.reach
-    nx, ny = bonds.nx, bonds.ny
-
-    def second(field, b):  # field at each slot's second node
-        dx, dy = bonds.offsets[b]
-        p = np.pad(field, ((R, R), (0, R)))
-        return p[R + dx:R + dx + nx, dy:dy + ny]
-
-    touch = np.stack([szb | second(szb, b) for b in range(len(bonds.offsets))])
-    behind = np.stack([(szb & (x1b <= tip - eps + tol)) | (second(szb & (x1b <= tip - eps + tol), b))
-                       for b in range(len(bonds.offsets))])
-    share = np.broadcast_to(np.asarray(bonds.share), S.shape)  # crossing slots of a mirrored half: 1/2 ...
-    count = lambda m: float(np.sum(np.where(m, np.where(crossing, 1.0, share), 0.0)))  # ... counted once here
+    near = szb & (x1b <= tip - eps + tol)  # SZ nodes behind the process zone
+    ends = bonds.neighbour_views(jnp.asarray(np.stack([szb, near])))  # the same at each slot's second node
+    touch = np.stack([szb | np.asarray(e[0]) for e in ends])
+    behind = np.stack([near | np.asarray(e[1]) for e in ends])
+    count = lambda m: float(np.sum(m))  # each slot once: a mirrored half's crossing slot is one full-body bond
 
     def frac(num, den):
         d = count(den)

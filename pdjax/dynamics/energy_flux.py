@@ -66,7 +66,7 @@ def node_fields(model, u, v, t, alive=None, material=None) -> dict:
                           jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0),
                           force * ex, force * ey], axis=1)  # (B, 7, nx, ny)
     first = jnp.sum(per_bond, axis=0)  # at each bond's first node
-    second = sum(_shift_back(bonds, per_bond[b], b) for b in range(len(bonds.offsets)))  # at its second node
+    second = sum(bonds.shift_back(per_bond[b], b) for b in range(len(bonds.offsets)))  # at its second node
     f = bonds.fold(first[5:] - second[5:]) / V  # L(u), N/m^3: the force of the fused kernel
     body = model.body_force(t)
     pad = lambda x: jnp.pad(x, ((0, 0), (bonds.ghost_rows, 0)))  # state rows -> bond grid
@@ -75,14 +75,6 @@ def node_fields(model, u, v, t, alive=None, material=None) -> dict:
             "softened_rate": half[4], "kinetic": pad(0.5 * material.rho * V * jnp.sum(v * v, axis=0)),
             "kinetic_rate": pad(V * jnp.sum(v * (f + body), axis=0)),
             "power": pad(V * jnp.sum(v * body, axis=0))}
-
-
-def _shift_back(bonds, t, b: int):
-    """``bonds.shift_back`` for a stack of bond-grid fields ``(k, nx, ny)``."""
-    R = bonds.reach
-    dx, dy = bonds.offsets[b]
-    tp = jnp.pad(t, ((0, 0), (R, R), (R, 0)))
-    return tp[:, R - dx:R - dx + bonds.nx, R - dy:R - dy + bonds.ny]
 
 
 def grid_coordinates(model, positions):

@@ -119,11 +119,14 @@ class StencilBonds(eqx.Module):
         return field[..., self.ghost_rows:]
 
     def neighbour_views(self, ue):
-        """``ue(p + d_b)`` for every offset of an extended state, zero beyond the grid."""
+        """``ue(p + d_b)`` for every offset of a bond-grid field ``(..., nx, ny)`` (an extended
+        state, or any stack of node fields), zero beyond the grid."""
         R = self.reach
-        up = jnp.pad(ue, ((0, 0), (R, R), (0, R)))
+        lead = ue.shape[:-2]
+        up = jnp.pad(ue, ((0, 0),) * len(lead) + ((R, R), (0, R)))
         nx, ny = self.nx, self.ny
-        return [jax.lax.slice(up, (0, R + dx, dy), (2, R + dx + nx, dy + ny)) for dx, dy in self.offsets]
+        zeros = (0,) * len(lead)
+        return [jax.lax.slice(up, zeros + (R + dx, dy), lead + (R + dx + nx, dy + ny)) for dx, dy in self.offsets]
 
     def bond_strain(self, u):
         ue = self.extend(u)
@@ -132,12 +135,14 @@ class StencilBonds(eqx.Module):
                           for v, (ex, ey), ir in zip(views, self.units, self.inverse)])
 
     def shift_back(self, t, b: int):
-        """``t(q - d_b)`` for a bond-grid field ``t`` (nx, ny): moves a bond value from the
-        bond's first node to its second; zero where ``q - d_b`` is off the grid."""
+        """``t(q - d_b)`` for a bond-grid field ``t`` (..., nx, ny): moves a bond value from
+        the bond's first node to its second; zero where ``q - d_b`` is off the grid."""
         R = self.reach
         dx, dy = self.offsets[b]
-        tp = jnp.pad(t, ((R, R), (R, 0)))
-        return jax.lax.slice(tp, (R - dx, R - dy), (R - dx + self.nx, R - dy + self.ny))
+        lead = t.shape[:-2]
+        tp = jnp.pad(t, ((0, 0),) * len(lead) + ((R, R), (R, 0)))
+        zeros = (0,) * len(lead)
+        return jax.lax.slice(tp, zeros + (R - dx, R - dy), lead + (R - dx + self.nx, R - dy + self.ny))
 
     def node_sum(self, t):
         """Per state node: the sum of a bond-shaped field over the node's bonds (both ends)."""
