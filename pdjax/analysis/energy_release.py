@@ -32,6 +32,7 @@ the time the tip is one horizon past the notch (``initiation_eps``) to the time 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import warnings
@@ -103,12 +104,6 @@ def fit_opening(x1, delta, tip: float, r_lo: float, r_hi: float) -> dict:
     return {"A": math.sqrt(-slope), "x0": intercept / -slope, "n": n}
 
 
-def _snapshot_fields(path, k: int):
-    f, _ = _open_h5(path)
-    with f:
-        return f["snapshots/u"][k], f["snapshots/v"][k]
-
-
 def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
     """The series of the module docstring for the results file ``path`` (a SEN run with
     ``u`` and ``v`` snapshots).
@@ -123,10 +118,6 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
 
     run = open_run(path)
     a = run.attrs
-    f, _ = _open_h5(run.path)
-    with f:
-        if "v" not in f["snapshots"] or "u" not in f["snapshots"]:
-            raise ValueError(f"{run.path} holds no u and v snapshots: run with fields including u and v")
     scene = scene_of(a)
     model = scene.model
     eps, h = run.horizon, run.h
@@ -150,11 +141,8 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
            "softened_energy": np.full(F, np.nan), "tip_speed": V}
     dtype = jnp.asarray(model.material.c).dtype
     moving = V > 1e-3 * waves["c_R"]
-    for k, ts in enumerate(run.snapshot_t):
-        i = int(np.argmin(np.abs(t - ts)))
-        if abs(t[i] - ts) > 1e-9:
-            continue
-        u, v = _snapshot_fields(run.path, k)
+
+    def measure_frame(i, u, v):  # save i's box balance and opening fits into out
         bal = box_balance(model, model.bonds.to_state(jnp.asarray(u, dtype)), model.bonds.to_state(jnp.asarray(v, dtype)),
                           jnp.asarray(t[i], dtype), coords, jnp.asarray(tip[i], dtype), half)
         bal = {key: np.asarray(val, float) for key, val in bal.items()}
@@ -175,6 +163,16 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
                 out["energy_release_rate_cod_windows"][i, w] = float(lefm.energy_release_rate(K, V[i], E, rho, nu))
         if log is not None:
             log(f"t = {t[i] * 1e6:.0f} us: G_box = {out['energy_release_rate_boxes'][i]} J/m^2")
+
+    f, _ = _open_h5(run.path)
+    with f:
+        snaps = f["snapshots"]
+        if "u" not in snaps or "v" not in snaps:
+            raise ValueError(f"{run.path} holds no u and v snapshots: run with fields including u and v")
+        for k, ts in enumerate(run.snapshot_t):
+            i = int(np.argmin(np.abs(t - ts)))
+            if abs(t[i] - ts) <= 1e-9:
+                measure_frame(i, snaps["u"][k], snaps["v"][k])
     main = list(boxes).index(MAIN_BOX) if MAIN_BOX in boxes else nb // 2
     cw = list(windows).index(COD_WINDOW) if COD_WINDOW in windows else nw // 2
     out["energy_release_rate"] = out["energy_release_rate_boxes"][:, main]
@@ -205,11 +203,15 @@ def write_release_rates(path, rates: dict) -> None:
 
 def lattice_toughness(attrs: dict) -> float:
     """``Gc`` of the simulated lattice across ``x2 = 0`` (fracture virtual test), J/m^2."""
-    from ..calibration.virtual_tests import measure
     k = float(attrs["k"]) if attrs.get("failure") else None
-    mod = measure(float(attrs["c"]), float(attrs["beta"]), float(attrs["horizon"]), float(attrs["m"]),
-                  str(attrs.get("influence", "normalized")), k)
-    return float(mod["Gc"])
+    return _lattice_toughness(float(attrs["c"]), float(attrs["beta"]), float(attrs["horizon"]), float(attrs["m"]),
+                              str(attrs.get("influence", "normalized")), k)
+
+
+@functools.lru_cache(maxsize=32)
+def _lattice_toughness(c, beta, horizon, m, influence, k) -> float:
+    from ..calibration.virtual_tests import measure
+    return float(measure(c, beta, horizon, m, influence, k)["Gc"])
 
 
 def propagation_window(t, tip, l0: float, eps: float, width: float, margin: float = EDGE_MARGIN):
