@@ -32,11 +32,12 @@ def cpu_seconds() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_child(module: str, args: dict, timeout: float = 3600) -> dict:
-    """Run ``python -m module`` with JSON ``args`` in a fresh process (clean peak memory);
-    the child prints one JSON line last."""
+def run_child(module: str, args: dict, timeout: float = 3600, env: dict | None = None) -> dict:
+    """Run ``python -m module`` with JSON ``args`` in a fresh process (clean peak memory), with
+    ``env`` added to the environment; the child prints one JSON line last."""
     out = subprocess.run([sys.executable, "-m", module, json.dumps(args)], capture_output=True,
-                         text=True, timeout=timeout, cwd=os.path.dirname(os.path.dirname(__file__)))
+                         text=True, timeout=timeout, cwd=os.path.dirname(os.path.dirname(__file__)),
+                         env={**os.environ, **(env or {})})
     if out.returncode != 0:
         return {"error": out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed", **args}
     return json.loads(out.stdout.strip().splitlines()[-1])

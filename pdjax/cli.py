@@ -274,6 +274,8 @@ def main(argv=None) -> int:
     _run_parser(sub)
     args = parser.parse_args(argv)
     try:
+        from pdjax.cpu_codegen import prefer_vector_width
+        prefer_vector_width()
         _setup_devices(args)
         if not args.no_cache:
             from pdjax.compilation_cache import enable_compilation_cache

@@ -115,3 +115,39 @@ def test_fused_failure_pass_matches_separate_update(rng):
     assert int(jnp.sum(alive0 & ~alive)) > 0  # some bonds do break in this state
     ref = internal_force(u, b, mat, expect_alive)
     assert float(jnp.max(jnp.abs(f - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))
+
+
+def test_packed_alive_round_trips_and_steps_as_the_boolean_mask(rng):
+    """``pack``/``unpack`` are inverse; the fused kernel given packed bits returns packed
+    bits of the same survivors and the same force as given the boolean mask; bonds outside
+    ``breakable`` survive any strain."""
+    scene = small_sen()
+    b, mat = scene.model.bonds, scene.material
+    mask = b.valid & (jax.random.uniform(jax.random.PRNGKey(2), b.valid.shape) > 0.3)
+    words = b.pack(mask)
+    assert words.dtype == jnp.uint32 and words.shape == (b.n_words,) + b.valid.shape[1:]
+    assert bool(jnp.all(b.unpack(words) == mask))
+    u = b.to_state(rng.normal(size=(scene.n_nodes, 2)) * 2e-4)
+    f_bool, alive_bool = fused_force(u, b, mat, mask, k=10.0)
+    f_bits, alive_bits = fused_force(u, b, mat, words, k=10.0)
+    assert alive_bits.dtype == jnp.uint32 and bool(jnp.all(b.unpack(alive_bits) == alive_bool))
+    assert bool(jnp.all(f_bits == f_bool))
+    breakable = jax.random.uniform(jax.random.PRNGKey(3), b.valid.shape) > 0.5
+    from pdjax.model.energy import surviving_bonds
+    expect = surviving_bonds(b.bond_strain(u), b, mat, mask, 10.0, breakable)
+    f, alive = fused_force(u, b, mat, words, k=10.0, breakable=breakable)
+    assert bool(jnp.all(b.unpack(alive) == expect))
+    assert int(jnp.sum(mask & ~expect)) > 0 and bool(jnp.all(expect | breakable | ~mask))
+    ref = internal_force(u, b, mat, expect)
+    assert float(jnp.max(jnp.abs(f - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))
+
+
+def test_fused_force_is_antisymmetric_in_each_bond(rng):
+    """Each bond is evaluated at both of its nodes: the two evaluations must cancel, so the
+    total internal force of a free body vanishes to round-off."""
+    scene = small_sen()
+    b, mat = scene.model.bonds, scene.material
+    u = b.to_state(rng.normal(size=(scene.n_nodes, 2)) * 2e-4)
+    f, _ = fused_force(u, b, mat, b.valid, k=10.0)
+    total = jnp.abs(jnp.sum(f, axis=(1, 2)))
+    assert float(jnp.max(total)) <= 1e-12 * float(jnp.sum(jnp.abs(f)))

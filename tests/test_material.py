@@ -76,3 +76,31 @@ def test_lattice_error_decreases_with_m():
     assert errs[0] > errs[1] > errs[2]
     # roughly second order in h = eps/m
     assert math.log(errs[0] / errs[2]) / math.log(4) > 1.5
+
+
+@pytest.mark.parametrize("compression", ["cohesive", "elastic"])
+def test_closed_form_slope_is_the_gradient_of_g(compression):
+    """``dg`` (the kernels' ``g'``) equals ``jax.grad(g)``; ``well_slope`` is the same
+    function in the scaled variable ``z = sqrt(beta) r``; ``surviving_z`` is the failure test
+    ``|S| <= k S_c`` in that variable."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    from pdjax.model.energy import within_failure_strain
+
+    mat = dataclasses.replace(small_sen().material, compression=compression)
+    r_c = 1.0 / math.sqrt(2.0 * float(mat.beta))
+    r = jnp.linspace(-12 * r_c, 12 * r_c, 2001)
+    grad = jax.vmap(jax.grad(mat.g))(r)
+    assert float(jnp.max(jnp.abs(mat.dg(r) - grad))) <= 1e-13 * float(jnp.max(jnp.abs(grad)))
+    z = jnp.sqrt(mat.beta) * r
+    np.testing.assert_allclose(2 * mat.c * jnp.sqrt(mat.beta) * mat.well_slope(z), grad, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(grad))))
+    sqrt_r = 0.03  # any bond length: sqrt(r) S = r
+    S = r / sqrt_r
+    k = 10.0
+    keep = within_failure_strain(S, sqrt_r, mat, k)
+    near = jnp.abs(jnp.abs(z) - k / math.sqrt(2)) < 1e-9  # round-off at the threshold itself
+    assert bool(jnp.all((mat.surviving_z(z, k) == keep) | near))
+    assert not bool(jnp.all(keep))

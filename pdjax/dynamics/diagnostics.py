@@ -46,11 +46,12 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> di
     ``|S| > k S_c``)."""
     bonds, mat = model.bonds, model.material
     S = bonds.bond_strain(state.u)
-    soft = softened_bonds(S, bonds, mat, state.alive)
+    alive = model.alive_mask(state.alive)
+    soft = softened_bonds(S, bonds, mat, alive)
     soft_node = bonds.node_any(soft)
-    strain = energy_from_strain(S, bonds, mat, state.alive)
+    strain = energy_from_strain(S, bonds, mat, alive)
     kinetic = 0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2)
-    failed, fracture = broken_bonds(model, bonds.valid, state.alive, strain.dtype)
+    failed, fracture = broken_bonds(model, bonds.valid, alive, strain.dtype)
     out = energy_series(model, state, dt, kinetic, strain, fracture, state.work, failed, jnp.sum(soft_node),
                         jnp.all(jnp.isfinite(state.u)) & jnp.all(jnp.isfinite(state.v)))
     out["softening"] = bonds.node_values(soft_node)
@@ -67,7 +68,7 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> di
         if "damage" in fields:
             out["damage"] = bonds.node_values(damage(bonds, soft))
         if "failed" in fields:
-            failed_node = (bonds.node_any(bonds.valid & ~state.alive) if state.alive is not None
+            failed_node = (bonds.node_any(bonds.valid & ~alive) if alive is not None
                            else jnp.zeros_like(soft_node))
             out["failed"] = bonds.node_values(failed_node)
     return out

@@ -72,6 +72,26 @@ class Model(eqx.Module):
             return fused_force(u, self.bonds, material, alive)
         return _energy.internal_force(u, self.bonds, material, alive)
 
+    def initial_alive(self):
+        """Every bond intact, in the form the kernel carries: packed bits
+        (``StencilBonds.pack``) for the fused kernel, the boolean mask otherwise; None when
+        failure is off."""
+        if not self.failure:
+            return None
+        return self.bonds.pack(self.bonds.valid) if self.kernel == "fused" else self.bonds.valid
+
+    def alive_mask(self, alive):
+        """The boolean ``(B, nx, ny)`` mask of a carried ``alive`` (packed or not; None stays None)."""
+        if alive is None or alive.dtype == jnp.bool_:
+            return alive
+        return self.bonds.unpack(alive)
+
+    def carried_alive(self, alive):
+        """``alive`` (packed or boolean, e.g. from an older checkpoint) in the carried form."""
+        if alive is None or self.kernel != "fused" or alive.dtype != jnp.bool_:
+            return alive
+        return self.bonds.pack(alive)
+
     def force_and_failure(self, u, alive, material: Material | None = None):
         """``(L(u), alive')``: the irreversible failure test at ``u`` then the force over the
         surviving bonds (``alive'`` is ``alive`` when failure is off)."""

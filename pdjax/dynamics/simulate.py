@@ -154,7 +154,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         saved = read_checkpoint(out) if previous is not None else None
         if saved is not None:
             arrays, done = saved
-            state = _state_from(state, arrays)
+            state = _state_from(state, arrays, model)
             restore_frames(result, previous, done, tracker)
     if out is None:
         writer = None
@@ -333,12 +333,17 @@ def _resumable(out, attrs):
     return previous
 
 
-def _state_from(template, arrays):
-    """A ``State`` shaped like ``template`` with the checkpoint's arrays."""
+def _state_from(template, arrays, model):
+    """A ``State`` shaped like ``template`` with the checkpoint's arrays (a boolean ``alive``
+    of an earlier version is packed as the kernel carries it)."""
     fields = {}
     for name in CHECKPOINT:
         ref = getattr(template, name)
-        fields[name] = None if ref is None else jnp.asarray(arrays[name], ref.dtype)
+        if ref is None:
+            fields[name] = None
+            continue
+        value = model.carried_alive(jnp.asarray(arrays[name])) if name == "alive" else arrays[name]
+        fields[name] = jnp.asarray(value, ref.dtype)
     return type(template)(**fields)
 
 

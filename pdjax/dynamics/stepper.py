@@ -92,7 +92,7 @@ def initial_state(model, u0=None, v0=None, material=None, compensated: bool | No
         v = jnp.asarray(model.initial_velocity, dtype)
     else:
         v = zeros
-    alive = b.valid if model.failure else None
+    alive = model.initial_alive()
     if compensated is None:
         compensated = jnp.dtype(dtype) == jnp.float32
     u_lo = jnp.zeros_like(u) if compensated else None

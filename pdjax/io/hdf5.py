@@ -32,7 +32,9 @@ Layout (also in the README)::
     /snapshots/softening (S, N) bool: the softening zone
     /snapshots/failed    (S, N) bool: nodes with a broken bond (the failure set F)
     /checkpoint/*        the stepper state after the last checkpointed frame (u, v, a,
-                         alive, u_lo, step, work, power, frame), for ``simulate(..., resume=True)``
+                         alive, u_lo, step, work, power, frame), for ``simulate(..., resume=True)``;
+                         with the fused kernel ``alive`` is packed, (W, nx, ny) uint32, bit
+                         b % 32 of word b // 32 for stencil offset b (``StencilBonds.pack``)
 
 Energies are per metre of thickness (plane strain).  The file is written in HDF5's
 single-writer/multiple-reader mode: another process may open it while the run writes,

@@ -1,14 +1,21 @@
-"""The fused force kernel for grid-stencil bonds.
+"""The fused force kernel for grid-stencil bonds: one pass over memory per step.
 
-Each unique bond is evaluated once, at its first node ``p``, and its force is applied to
-both nodes by shifting (no gathers, no scatters)::
+Every bond is evaluated at both of its nodes, so that each node's force is a sum over its
+own stencil and nothing bond-shaped is written but the failure mask::
 
-    t_b(p) = 2 J/(eps^3 pi) h^4 Vbar_b * sqrt(r_b) g'(sqrt(r_b) S_b(p)) / (r_b V)
-    f(p)  += t_b(p) e_b,    f(p + d_b) -= t_b(p) e_b.
+    f(p) = sum_b e_b [t_b(p) - t_b(p - d_b)],
+    t_b(p) = 2 J/(eps^3 pi) h^4 Vbar_b * sqrt(r_b) g'(sqrt(r_b) S_b(p)) / (r_b V).
 
-``g'`` comes from ``jax.grad`` of the scalar ``Material.g``, so a new potential gets this
-path without a hand-written force.  The result equals ``energy.internal_force``
-(``-grad PD / V``) to round-off; ``tests/test_energy.py`` pins it (``test_fused_force_equals_grad_force``).
+``t_b(p - d_b)`` is recomputed at ``p`` from ``u(p)`` and ``u(p - d_b)`` rather than stored
+and shifted: twice the arithmetic, but the whole step becomes one XLA loop fusion whose
+working set is a few grid rows, so its rate does not fall when the grid leaves the cache
+(``benchmarks/throughput.py``; the stored-and-shifted form ran one fusion per offset and lost
+two thirds of its rate at 0.625 mm).  With the per-offset constants folded in, a bond costs
+``z = du . a_b``, one ``exp`` and the accumulation (``Material.well_slope``).
+
+The failure mask travels packed (``StencilBonds.pack``), one bit per bond; a mask given as a
+boolean ``(B, nx, ny)`` array is packed on entry and returned unpacked.  The result equals
+``energy.internal_force`` (``-grad PD / V``) to round-off; ``tests/test_energy.py`` pins it.
 """
 
 from __future__ import annotations
@@ -16,45 +23,87 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .energy import within_failure_strain
-
 
 def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
     """``d(weight g(sqrt(r) S))/dS / r``: the bond force magnitude per unit node volume
     times the node volume."""
-    dg = jnp.vectorize(jax.grad(material.g))(sqrt_r * S)
-    return weight * sqrt_r * inv_r * dg
+    return weight * sqrt_r * inv_r * material.dg(sqrt_r * S)
+
+
+def _offset_constants(bonds, material):
+    """Per offset ``(dx, dy, a_x, a_y, c_x, c_y)``: ``z = sqrt(beta) sqrt(r) S = du . a`` and
+    the force on ``p`` is ``c * well_slope(z)``."""
+    root_beta = jnp.sqrt(material.beta)
+    scale = 2.0 * material.c * root_beta / bonds.node_volume
+    out = []
+    for (dx, dy), (ex, ey), ir, sr, w in zip(bonds.offsets, bonds.units, bonds.inverse, bonds.roots, bonds.weights):
+        a = sr * ir * root_beta
+        c = (w * sr * ir) * scale
+        out.append((dx, dy, ex * a, ey * a, c * ex, c * ey))
+    return out
 
 
 def fused_force(u, bonds, material, alive=None, k: float | None = None, breakable=None):
     """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not).
 
-    With ``k``, also applies irreversible failure in the same pass, exactly as
-    ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds outside ``breakable``
-    exempt) before the force, and returns ``(force, alive)``: one strain evaluation per
-    bond and step instead of two."""
-    alive = bonds.valid if alive is None else alive
-    survivors = []
+    ``alive`` is a packed ``(W, nx, ny)`` uint32 mask or a boolean ``(B, nx, ny)`` one
+    (default: every valid bond).  With ``k``, also applies irreversible failure in the same
+    pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds outside
+    ``breakable`` exempt) before the force, and returns ``(force, alive)`` with ``alive`` in
+    the form it was given."""
+    boolean = alive is None or alive.dtype == jnp.bool_
+    words = bonds.pack(bonds.valid if alive is None else alive) if boolean else alive
+    fixed = None
+    if k is not None and breakable is not None:
+        fixed = bonds.pack(~breakable) if breakable.dtype == jnp.bool_ else breakable
+    R, nx, ny = bonds.reach, bonds.nx, bonds.ny
     ue = bonds.extend(u)
-    views = bonds.neighbour_views(ue)
+    pad = ((0, 0), (R, R), (R, R))
+    up, wp = jnp.pad(ue, pad), jnp.pad(words, pad)
+    fixed_p = None if fixed is None else jnp.pad(fixed, pad)
+
+    def at(a, dx, dy):  # a(p + d) over the bond grid, for a padded field a
+        lead = a.shape[:-2]
+        zeros = (0,) * len(lead)
+        return jax.lax.slice(a, zeros + (R + dx, R + dy), lead + (R + dx + nx, R + dy + ny))
+
     fx = jnp.zeros_like(ue[0])
     fy = jnp.zeros_like(ue[1])
-    scale = 1.0 / bonds.node_volume
-    for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.units, bonds.inverse, bonds.roots,
-                                                     bonds.weights)):
-        S = ((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
-        live = alive[b]
+    new = [jnp.zeros((nx, ny), jnp.uint32) for _ in range(bonds.n_words)]
+    share = bonds.share if bonds.ghost_rows else None
+    for b, (dx, dy, ax, ay, cx, cy) in enumerate(_offset_constants(bonds, material)):
+        w, bit = b // 32, b % 32
+        ahead, behind = at(up, dx, dy), at(up, -dx, -dy)
+        z_out = (ahead[0] - ue[0]) * ax + (ahead[1] - ue[1]) * ay  # the bond p -> p + d
+        z_in = (ue[0] - behind[0]) * ax + (ue[1] - behind[1]) * ay  # the bond p - d -> p
+        fix_out = fix_in = None
+        if fixed is not None:
+            fix_out = ((fixed[w] >> bit) & 1) == 1
+            fix_in = ((at(fixed_p[w], -dx, -dy) >> bit) & 1) == 1
+        on_out = _alive_bit(words[w], bit, z_out, material, k, fix_out)
+        on_in = _alive_bit(at(wp[w], -dx, -dy), bit, z_in, material, k, fix_in)
         if k is not None:
-            keep = within_failure_strain(S, sr, material, k)
-            if breakable is not None:
-                keep = keep | ~breakable[b]
-            live = live & keep
-            survivors.append(live)
-        t = jnp.where(live, bond_force_magnitude(S, sr, ir, w * scale, material), 0.0)
-        if bonds.ghost_rows:
-            t = t * bonds.share[b]
-        net = t - bonds.shift_back(t, b)
-        fx = fx + ex * net
-        fy = fy + ey * net
+            new[w] = new[w] | (on_out.astype(jnp.uint32) << bit)
+        t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
+        t_in = jnp.where(on_in, material.well_slope(z_in), 0.0)
+        if share is not None:
+            t_out = t_out * share[b]
+            t_in = t_in * jnp.pad(share[b], ((0, 0), (dy, 0)))[:, :ny]
+        net = t_out - t_in
+        fx = fx + cx * net
+        fy = fy + cy * net
     force = bonds.fold(jnp.stack([fx, fy]))
-    return force if k is None else (force, jnp.stack(survivors))
+    if k is None:
+        return force
+    words = jnp.stack(new)
+    return force, (bonds.unpack(words) if boolean else words)
+
+
+def _alive_bit(word, bit: int, z, material, k, fixed):
+    """The bond's bit of ``word``, and, with ``k``, its survival of the strain ``z``
+    (``fixed``: the bond may not fail)."""
+    on = ((word >> bit) & 1) == 1
+    if k is None:
+        return on
+    keep = material.surviving_z(z, k)
+    return on & (keep if fixed is None else keep | fixed)

@@ -110,6 +110,32 @@ class Material(eqx.Module):
             return jnp.where(r < 0, self.c * self.beta * r * r, cohesive)
         return cohesive
 
+    def dg(self, r):
+        """``g'(r) = 2 c beta r exp(-beta r^2)`` (``2 c beta r`` for ``r < 0`` with
+        ``compression="elastic"``): the closed form of ``jax.grad(g)``, which the tests pin.
+        It avoids the derivative of ``expm1``, which XLA evaluates as ``expm1 + 1``."""
+        slope = 2.0 * self.c * self.beta * r
+        cohesive = slope * jnp.exp(-self.beta * r * r)
+        if self.compression == "elastic":
+            return jnp.where(r < 0, slope, cohesive)
+        return cohesive
+
+    def well_slope(self, z):
+        """``g'`` in the scaled variable ``z = sqrt(beta) r``: ``g'(r) = 2 c sqrt(beta)
+        well_slope(z)`` with ``well_slope(z) = z exp(-z^2)`` (``z`` for ``z < 0`` with
+        ``compression="elastic"``).  The fused kernel folds every per-offset constant into
+        the strain-to-``z`` factor and the force factor, leaving this one function per bond."""
+        cohesive = z * jnp.exp(-z * z)
+        if self.compression == "elastic":
+            return jnp.where(z < 0, z, cohesive)
+        return cohesive
+
+    def surviving_z(self, z, k: float):
+        """The failure test ``|S| <= k S_c`` in the scaled variable: ``|z| <= k / sqrt(2)``
+        (``z <= k / sqrt(2)`` with ``compression="elastic"``), as ``S_c sqrt(r) sqrt(beta) =
+        1 / sqrt(2)``."""
+        return self.strain_measure(z) <= k / math.sqrt(2.0)
+
     def critical_strain(self, sqrt_r):
         """``S_c = r_c / sqrt(|y-x|)``, ``r_c = 1/sqrt(2 beta)`` (paper eq. 2.4)."""
         return 1.0 / (jnp.sqrt(2.0 * self.beta) * sqrt_r)

@@ -128,6 +128,27 @@ class StencilBonds(eqx.Module):
         zeros = (0,) * len(lead)
         return [jax.lax.slice(up, zeros + (R + dx, dy), lead + (R + dx + nx, dy + ny)) for dx, dy in self.offsets]
 
+    @property
+    def n_words(self) -> int:
+        """32-bit words per node of a packed bond mask (``pack``)."""
+        return -(-len(self.offsets) // 32)
+
+    def pack(self, mask):
+        """A bond-shaped boolean mask ``(B, nx, ny)`` as bits: ``(W, nx, ny)`` uint32, bit
+        ``b % 32`` of word ``b // 32`` for offset ``b``.  The fused kernel keeps ``alive`` this
+        way: 4 bytes per node for m = 4 instead of 22, read and written once per step."""
+        words = []
+        for w in range(self.n_words):
+            acc = jnp.zeros(mask.shape[1:], jnp.uint32)
+            for b in range(32 * w, min(len(self.offsets), 32 * w + 32)):
+                acc = acc | (mask[b].astype(jnp.uint32) << (b % 32))
+            words.append(acc)
+        return jnp.stack(words)
+
+    def unpack(self, words):
+        """Inverse of ``pack``: the ``(B, nx, ny)`` boolean mask."""
+        return jnp.stack([((words[b // 32] >> (b % 32)) & 1).astype(bool) for b in range(len(self.offsets))])
+
     def bond_strain(self, u):
         ue = self.extend(u)
         views = self.neighbour_views(ue)

@@ -130,6 +130,8 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
         if saved is not None:
             arrays, done = saved
             template = plan.gather_state(sstate)
+            if template.alive is not None:
+                arrays["alive"] = scene.model.carried_alive(jnp.asarray(arrays["alive"]))
             restored = {k: None if getattr(template, k) is None else np.asarray(arrays[k], getattr(template, k).dtype)
                         for k in CHECKPOINT}
             sstate = plan.shard_state(State(**restored))

@@ -46,10 +46,11 @@ def frame(model, state: State, dt, snapshot: bool = True, fields=diagnostics.SNA
     own = model.own
     psum = lambda x: jax.lax.psum(x, AXIS)
     S = bonds.bond_strain(model.exchange(state.u))
-    soft = softened_bonds(S, bonds, mat, state.alive)
+    alive_ext = model.alive_mask(state.alive)
+    soft = softened_bonds(S, bonds, mat, alive_ext)
     soft_node = own(bonds.node_any(soft), 0)
     own_bonds = eqx.tree_at(lambda b: b.valid, bonds, own(bonds.valid))
-    alive = None if state.alive is None else own(state.alive)
+    alive = None if alive_ext is None else own(alive_ext)
     strain = psum(energy_from_strain(own(S), own_bonds, mat, alive))
     kinetic = psum(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
     failed, fracture = diagnostics.broken_bonds(model, own_bonds.valid, alive, strain.dtype, psum)
@@ -71,7 +72,7 @@ def frame(model, state: State, dt, snapshot: bool = True, fields=diagnostics.SNA
         if "damage" in fields:
             nodes["damage"] = own(diagnostics.damage(bonds, soft), 0)
         if "failed" in fields:
-            nodes["failed"] = (own(bonds.node_any(bonds.valid & ~state.alive), 0) if state.alive is not None
+            nodes["failed"] = (own(bonds.node_any(bonds.valid & ~alive_ext), 0) if alive_ext is not None
                                else jnp.zeros_like(soft_node))
     return series, nodes
 
@@ -144,7 +145,7 @@ def initial_state(plan: ShardPlan, model=None, compensated: bool | None = None) 
     shape = (2, plan.padded, plan.ny_state)
     zeros = plan.put(jnp.zeros(shape, dtype), STATE)
     v = model.initial_velocity if model.initial_velocity is not None else zeros
-    alive = model.bonds.valid if model.failure else None
+    alive = model.initial_alive()
     if compensated is None:
         compensated = jnp.dtype(dtype) == jnp.float32
     zero_n = plan.put(jnp.zeros(plan.n, dtype), jax.sharding.PartitionSpec(AXIS))
