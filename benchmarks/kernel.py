@@ -1,6 +1,6 @@
 """The fused kernel against its previous form, and its rate against grid size.
 
-Full SEN plates from 1e4 to 1.2e6 nodes (m = 4, eps from 7 to 0.625 mm), one fresh process
+Full SEN plates from 7.5e3 to 1.2e6 nodes (m = 4, eps from 8 to 0.625 mm), one fresh process
 per configuration, timing:
 
 * ``stored``: the previous fused kernel (each bond once at its first node; its force
@@ -28,8 +28,9 @@ import os
 import sys
 import time
 
-#: horizons (m) of the size sweep: full plates of 1.0e4 ... 1.2e6 nodes at m = 4.
-SIZES = [7.0e-3, 5.0e-3, 3.5e-3, 2.5e-3, 1.75e-3, 1.25e-3, 0.875e-3, 0.625e-3]
+#: horizons (m) of the size sweep: full plates of 7.5e3 ... 1.2e6 nodes at m = 4 (h = eps / 4
+#: must divide the 0.1 x 0.3 m plate).
+SIZES = [8e-3, 5e-3, 4e-3, 2.5e-3, 2e-3, 1.25e-3, 1e-3, 0.625e-3]
 FLOAT64 = [2.5e-3, 1.25e-3, 0.625e-3]
 
 
