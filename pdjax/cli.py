@@ -200,7 +200,7 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
     if not getattr(args, "no_release_rate", False):
         from pdjax.analysis.energy_release import add_release_rates
         t1 = time.perf_counter()
-        if add_release_rates(out) is not None:
+        if add_release_rates(out, scene=scene) is not None:
             print(f"energy release rate of the running tip measured in {time.perf_counter() - t1:.1f} s "
                   f"(/series/energy_release_rate; --no-release-rate skips it)", file=sys.stderr)
     png = os.path.splitext(out)[0] + ".png"

@@ -158,3 +158,21 @@ def test_opening_profile_of_a_mirrored_half_doubles_u2():
     uf = np.concatenate([u, u * [1, -1]])
     x1f, deltaf = opening_profile(full, uf, h, symmetric=False)
     assert np.allclose(deltaf, delta)
+
+
+def test_band_of_rows_gives_the_whole_grid_balance(scenes):
+    """Evaluating only the rows near the crack line (``band_rows``) changes no box term."""
+    from pdjax.dynamics.energy_flux import band_rows
+    for scene in scenes:
+        model, b = scene.model, scene.model.bonds
+        u, v = elastic_field(np.asarray(scene.positions), amplitude=4e-4)
+        coords = grid_coordinates(model, scene.positions)
+        inner = BOXES[:-1]
+        band = band_rows(model, coords, 0.0, max(inner) + 0.02)
+        assert band[1] - band[0] < b.ny
+        args = (model, b.to_state(jnp.asarray(u)), b.to_state(jnp.asarray(v)), jnp.asarray(200e-6), coords,
+                jnp.asarray(0.055), inner)
+        whole, part = box_balance(*args), box_balance(*args, band=band)
+        for key in ("flux", "power", "elastic_rate", "softened_rate", "convective"):
+            np.testing.assert_allclose(np.asarray(part[key]), np.asarray(whole[key]), rtol=1e-9,
+                                       atol=1e-12 * float(np.abs(np.asarray(whole[key])).max()))

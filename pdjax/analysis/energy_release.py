@@ -17,8 +17,9 @@ tip does not move):
   ahead of it by the process zone).  ``K_I`` follows from ``A`` with the near-tip field of
   a running crack, and ``G = (1 - nu^2)/E A_I(V) K_I^2`` (``model.lefm``).  The window
   (``COD_WINDOW = (2, 5) eps``) and the other windows (``COD_WINDOWS``) are reported;
-* ``softened_energy`` (J/m): the energy held in softened (and broken) bonds, to set against
-  ``Gc`` times the crack extension.
+* ``softened_energy`` (J/m): the energy held in softened (and broken) bonds within the
+  band ``|x2| < 2 eps + the largest box's half side`` of the crack line (the only rows the
+  measurement evaluates), to set against ``Gc`` times the crack extension.
 
 ``V`` is the least-squares crack speed of ``hypotheses.crack_speed`` (40 us window).  A
 broken bond is not recorded in the snapshots; it is taken as a softened bond holding its
@@ -104,21 +105,22 @@ def fit_opening(x1, delta, tip: float, r_lo: float, r_hi: float) -> dict:
     return {"A": math.sqrt(-slope), "x0": intercept / -slope, "n": n}
 
 
-def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
+def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=None) -> dict:
     """The series of the module docstring for the results file ``path`` (a SEN run with
-    ``u`` and ``v`` snapshots).
+    ``u`` and ``v`` snapshots); ``scene``: the run's scene if at hand (else rebuilt from the
+    file's spec).
 
     Returns:
         ``{name: (F,) or (F, k) array}`` aligned with ``/series/t``, plus ``"attrs"`` (the
         settings: box sides, windows, E, nu, rho, c_R used)."""
     import jax.numpy as jnp
 
-    from ..dynamics.energy_flux import box_balance, grid_coordinates
+    from ..dynamics.energy_flux import band_rows, box_balance, grid_coordinates
     from .hypotheses import open_run
 
     run = open_run(path)
     a = run.attrs
-    scene = scene_of(a)
+    scene = scene_of(a) if scene is None else scene
     model = scene.model
     eps, h = run.horizon, run.h
     E, nu, _ = effective_young(a)
@@ -133,6 +135,7 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
         V[int(np.argmin(np.abs(t - tk)))] = vk
     coords = grid_coordinates(model, scene.positions)
     half = tuple(0.5 * side * eps for side in boxes)
+    band = band_rows(model, coords, 0.0, max(half) + 2 * eps)  # rows the boxes need, and the softened band
     nb, nw = len(boxes), len(windows)
     out = {"energy_release_rate_boxes": np.full((F, nb), np.nan), "energy_flux": np.full((F, nb), np.nan),
            "convective_flux": np.full((F, nb), np.nan), "softening_power": np.full((F, nb), np.nan),
@@ -144,7 +147,7 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None) -> dict:
 
     def measure_frame(i, u, v):  # save i's box balance and opening fits into out
         bal = box_balance(model, model.bonds.to_state(jnp.asarray(u, dtype)), model.bonds.to_state(jnp.asarray(v, dtype)),
-                          jnp.asarray(t[i], dtype), coords, jnp.asarray(tip[i], dtype), half)
+                          jnp.asarray(t[i], dtype), coords, jnp.asarray(tip[i], dtype), half, band=band)
         bal = {key: np.asarray(val, float) for key, val in bal.items()}
         out["energy_flux"][i] = bal["flux"] + bal["power"]
         out["convective_flux"][i] = bal["convective"]
@@ -278,10 +281,10 @@ def kinetic_relation(path, rates: dict | None = None) -> dict:
     return out
 
 
-def add_release_rates(path, log=None) -> dict | None:
+def add_release_rates(path, log=None, scene=None) -> dict | None:
     """Measure and store the release-rate series of a SEN results file that has ``u`` and
     ``v`` snapshots and none yet; returns them (None for a file without a crack line or
-    without those snapshots)."""
+    without those snapshots).  ``scene``: the run's scene, if at hand."""
     f, _ = _open_h5(path)
     with f:
         if "energy_release_rate" in f["series"]:
@@ -289,7 +292,7 @@ def add_release_rates(path, log=None) -> dict | None:
         usable = "crack_tip" in f["series"] and {"u", "v"} <= set(f["snapshots"])
     if not usable:
         return None
-    rates = release_rates(path, log=log)
+    rates = release_rates(path, log=log, scene=scene)
     write_release_rates(path, rates)
     return rates
 

@@ -53,7 +53,7 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
         pdjax.simulate(scene, t_end=t_end, dt=dt, save_every=save_every, out=path,
                        snapshot_every=snapshot_every, progress=progress, checkpoint_every=1, resume=True)
         walls[f"{eps:g}"] = time.perf_counter() - t0
-        if add_release_rates(path) is not None:
+        if add_release_rates(path, scene=scene) is not None:
             log(f"eps = {eps * 1e3:g} mm: energy release rate measured ({time.perf_counter() - t0 - walls[f'{eps:g}']:.0f} s)")
         files.append(path)
     summary = summarize(files)

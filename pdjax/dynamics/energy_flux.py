@@ -38,43 +38,75 @@ import jax.numpy as jnp
 from ..model.fused import bond_force_magnitude
 
 
-def node_fields(model, u, v, t, alive=None, material=None) -> dict:
+def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = None) -> dict:
     """Node fields on the bond grid ``(nx, ny)`` (ghost rows included) of a state ``u, v``
     (m, m/s) at time ``t`` (s): ``flux`` (the bond power leaving each node's bonds, W/m: a
     box sums it to ``F_B``), ``kinetic`` and ``kinetic_rate``, ``elastic`` and
     ``elastic_rate`` (the elastic bonds' energy and its rate, half to each end),
     ``softened`` and ``softened_rate``, ``power`` (``V b . v``); J/m and W/m, half domain.
 
-    The bond arithmetic runs on stacked ``(B, nx, ny)`` arrays (one program for all offsets,
-    quick to compile); only the moves of bond values to their second node are per offset."""
+    As in the fused kernel, each bond is evaluated at both of its nodes (at ``p`` the bonds
+    ``p -> p + d`` and ``p - d -> p`` of every offset), so nothing bond-shaped is stored.
+
+    ``band = (lo, hi)``: only the bond-grid rows ``lo <= j < hi`` (``band_rows``; a mirrored
+    half must start at 0, its ghost rows), exact there: their neighbours come from the whole
+    grid.  The fields then have ``hi - lo`` rows."""
     bonds, material = model.bonds, material or model.material
-    alive = bonds.valid if alive is None else alive
+    alive = bonds.valid if alive is None else model.alive_mask(alive)
     V = bonds.node_volume
-    dtype = u.dtype
-    col = lambda x: jnp.asarray(x, dtype)[:, None, None]
-    ex, ey = col([e[0] for e in bonds.units]), col([e[1] for e in bonds.units])
-    ir, sr, w = col(bonds.inverse), col(bonds.roots), col(bonds.weights)
+    G = bonds.ghost_rows
+    lo, hi = (0, bonds.ny) if band is None else band
+    if G and lo:
+        raise ValueError("a mirrored half's band must start at row 0 (its ghost rows)")
+    crop = lambda x: x[..., lo:hi]
     ue, ve = bonds.extend(u), bonds.extend(v)
-    uq, vq = jnp.stack(bonds.neighbour_views(ue)), jnp.stack(bonds.neighbour_views(ve))  # (B, 2, nx, ny)
-    S = ((uq[:, 0] - ue[0]) * ex + (uq[:, 1] - ue[1]) * ey) * ir
-    force = jnp.where(alive, bond_force_magnitude(S, sr, ir, w / V, material), 0.0) * bonds.share * V  # N/m on p
-    energy = jnp.where(alive, w * material.g(sr * S), 0.0) * bonds.share
-    softened = material.strain_measure(S) >= material.critical_strain(sr)
-    carried = 0.5 * force * ((ve[0] + vq[:, 0]) * ex + (ve[1] + vq[:, 1]) * ey)
-    rate = force * ((vq[:, 0] - ve[0]) * ex + (vq[:, 1] - ve[1]) * ey)
-    per_bond = jnp.stack([carried, jnp.where(softened, 0.0, energy), jnp.where(softened, 0.0, rate),
-                          jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0),
-                          force * ex, force * ey], axis=1)  # (B, 7, nx, ny)
-    first = jnp.sum(per_bond, axis=0)  # at each bond's first node
-    second = sum(bonds.shift_back(per_bond[b], b) for b in range(len(bonds.offsets)))  # at its second node
-    f = bonds.fold(first[5:] - second[5:]) / V  # L(u), N/m^3: the force of the fused kernel
-    body = model.body_force(t)
-    pad = lambda x: jnp.pad(x, ((0, 0), (bonds.ghost_rows, 0)))  # state rows -> bond grid
-    half = 0.5 * (first + second)
-    return {"flux": first[0] - second[0], "elastic": half[1], "elastic_rate": half[2], "softened": half[3],
-            "softened_rate": half[4], "kinetic": pad(0.5 * material.rho * V * jnp.sum(v * v, axis=0)),
+    views, alive_views = bonds.padded_views(jnp.concatenate([ue, ve])), bonds.padded_views(alive)
+    at = lambda dx, dy: crop(views(dx, dy))
+    at_alive = lambda dx, dy: crop(alive_views(dx, dy))
+    ue, ve, alive = crop(ue), crop(ve), crop(alive)
+    # per node: flux (bonds leaving minus arriving), the four energy terms (half of each bond
+    # to each end) and the force (leaving minus arriving); one stacked output, one loop fusion
+    sign = (1.0, 0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
+    acc = [jnp.zeros_like(ue[0]) for _ in sign]
+    for b, ((dx, dy), (ex, ey), ir, sr, w) in enumerate(zip(bonds.offsets, bonds.units, bonds.inverse,
+                                                             bonds.roots, bonds.weights)):
+        for start in (True, False):  # the bond p -> p + d, then p - d -> p
+            other = at(dx, dy) if start else at(-dx, -dy)
+            (up, vp), (uq, vq) = ((ue, ve), (other[:2], other[2:])) if start else ((other[:2], other[2:]), (ue, ve))
+            live = alive[b] if start else at_alive(-dx, -dy)[b]
+            share = crop(bonds.share[b] if start else bonds.share_behind(b))
+            S = ((uq[0] - up[0]) * ex + (uq[1] - up[1]) * ey) * ir
+            force = jnp.where(live, bond_force_magnitude(S, sr, ir, w / V, material), 0.0) * share * V  # N/m on p
+            energy = jnp.where(live, w * material.g(sr * S), 0.0) * share
+            softened = material.strain_measure(S) >= material.critical_strain(sr)
+            carried = 0.5 * force * ((vp[0] + vq[0]) * ex + (vp[1] + vq[1]) * ey)
+            rate = force * ((vq[0] - vp[0]) * ex + (vq[1] - vp[1]) * ey)
+            values = (carried, jnp.where(softened, 0.0, energy), jnp.where(softened, 0.0, rate),
+                      jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0), force * ex, force * ey)
+            acc = [a + (c if start or k in (1, 2, 3, 4) else -c) * f
+                   for k, (a, c, f) in enumerate(zip(acc, sign, values))]
+    flux, elastic, elastic_rate, softened, softened_rate, fx, fy = jnp.stack(acc)
+    f = bonds.fold(jnp.stack([fx, fy])) / V  # L(u), N/m^3
+    rows = slice(max(lo - G, 0), hi - G)  # the band's state rows
+    body, v = model.body_force(t)[..., rows], v[..., rows]
+    pad = lambda x: jnp.pad(x, ((0, 0), (G, 0)))  # state rows -> bond grid
+    return {"flux": flux, "elastic": elastic, "elastic_rate": elastic_rate, "softened": softened,
+            "softened_rate": softened_rate, "kinetic": pad(0.5 * material.rho * V * jnp.sum(v * v, axis=0)),
             "kinetic_rate": pad(V * jnp.sum(v * (f + body), axis=0)),
             "power": pad(V * jnp.sum(v * body, axis=0))}
+
+
+def band_rows(model, coords, y_line: float, half_height: float) -> tuple:
+    """``(lo, hi)``: the bond-grid rows within ``half_height`` (m) of the line ``x2 =
+    y_line`` (from row 0 for a mirrored half), for ``node_fields(..., band=)``."""
+    import numpy as np
+
+    x2 = np.asarray(coords[1][0])
+    near = np.nonzero(np.abs(x2 - y_line) < half_height)[0]
+    if not len(near):
+        raise ValueError(f"no grid row within {half_height} m of x2 = {y_line} m")
+    lo = 0 if model.bonds.ghost_rows else int(near[0])
+    return lo, int(near[-1]) + 1
 
 
 def grid_coordinates(model, positions):
@@ -92,7 +124,8 @@ def box_mask(x1, x2, center: float, half_width: float, y_line: float = 0.0):
 
 
 @eqx.filter_jit
-def box_balance(model, u, v, t, coords, center, half_widths: tuple, y_line: float = 0.0, alive=None) -> dict:
+def box_balance(model, u, v, t, coords, center, half_widths: tuple, y_line: float = 0.0, alive=None,
+                band: tuple | None = None) -> dict:
     """The energy balance of squares of half width ``a`` (``half_widths``, m) centred on
     ``(center, y_line)``, whole body, per m of thickness.
 
@@ -100,9 +133,11 @@ def box_balance(model, u, v, t, coords, center, half_widths: tuple, y_line: floa
     (W/m); ``elastic_rate`` ``dE_el,B/dt`` and ``softened_rate`` ``dE_soft,B/dt`` for the box
     fixed in space (W/m); ``dissipation`` ``F_B + P_B - dE_el,B/dt`` (W/m, equal to
     ``softened_rate``); ``convective`` ``Q_B = dE_el,B/dx_c`` (J/m^2); and the scalars
-    ``softened_energy`` (all softened bonds, J/m) and ``elastic_energy`` (K + elastic PD)."""
-    fields = node_fields(model, u, v, t, alive)
-    x1, x2 = coords
+    ``softened_energy`` (all softened bonds, J/m) and ``elastic_energy`` (K + elastic PD).
+    With ``band`` (``band_rows``, holding every box) only those rows are evaluated, and the
+    two totals are the band's."""
+    fields = node_fields(model, u, v, t, alive, band=band)
+    x1, x2 = coords if band is None else (c[:, band[0]:band[1]] for c in coords)
     h = model.bonds.h
     scale = model.bonds.energy_scale
     content = fields["kinetic"] + fields["elastic"]

@@ -56,39 +56,32 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     fixed = None
     if k is not None and breakable is not None:
         fixed = bonds.pack(~breakable) if breakable.dtype == jnp.bool_ else breakable
-    R, nx, ny = bonds.reach, bonds.nx, bonds.ny
     ue = bonds.extend(u)
-    pad = ((0, 0), (R, R), (R, R))
-    up, wp = jnp.pad(ue, pad), jnp.pad(words, pad)
-    fixed_p = None if fixed is None else jnp.pad(fixed, pad)
-
-    def at(a, dx, dy):  # a(p + d) over the bond grid, for a padded field a
-        lead = a.shape[:-2]
-        zeros = (0,) * len(lead)
-        return jax.lax.slice(a, zeros + (R + dx, R + dy), lead + (R + dx + nx, R + dy + ny))
+    at, at_word = bonds.padded_views(ue), bonds.padded_views(words)
+    at_fixed = None if fixed is None else bonds.padded_views(fixed)
 
     fx = jnp.zeros_like(ue[0])
     fy = jnp.zeros_like(ue[1])
-    new = [jnp.zeros((nx, ny), jnp.uint32) for _ in range(bonds.n_words)]
+    new = [jnp.zeros(ue.shape[1:], jnp.uint32) for _ in range(bonds.n_words)]
     share = bonds.share if bonds.ghost_rows else None
     for b, (dx, dy, ax, ay, cx, cy) in enumerate(_offset_constants(bonds, material)):
         w, bit = b // 32, b % 32
-        ahead, behind = at(up, dx, dy), at(up, -dx, -dy)
+        ahead, behind = at(dx, dy), at(-dx, -dy)
         z_out = (ahead[0] - ue[0]) * ax + (ahead[1] - ue[1]) * ay  # the bond p -> p + d
         z_in = (ue[0] - behind[0]) * ax + (ue[1] - behind[1]) * ay  # the bond p - d -> p
         fix_out = fix_in = None
         if fixed is not None:
             fix_out = ((fixed[w] >> bit) & 1) == 1
-            fix_in = ((at(fixed_p[w], -dx, -dy) >> bit) & 1) == 1
+            fix_in = ((at_fixed(-dx, -dy)[w] >> bit) & 1) == 1
         on_out = _alive_bit(words[w], bit, z_out, material, k, fix_out)
-        on_in = _alive_bit(at(wp[w], -dx, -dy), bit, z_in, material, k, fix_in)
+        on_in = _alive_bit(at_word(-dx, -dy)[w], bit, z_in, material, k, fix_in)
         if k is not None:
             new[w] = new[w] | (on_out.astype(jnp.uint32) << bit)
         t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
         t_in = jnp.where(on_in, material.well_slope(z_in), 0.0)
         if share is not None:
             t_out = t_out * share[b]
-            t_in = t_in * jnp.pad(share[b], ((0, 0), (dy, 0)))[:, :ny]
+            t_in = t_in * bonds.share_behind(b)
         net = t_out - t_in
         fx = fx + cx * net
         fy = fy + cy * net

@@ -118,15 +118,24 @@ class StencilBonds(eqx.Module):
         """A bond-grid node field restricted to the state rows."""
         return field[..., self.ghost_rows:]
 
-    def neighbour_views(self, ue):
-        """``ue(p + d_b)`` for every offset of a bond-grid field ``(..., nx, ny)`` (an extended
-        state, or any stack of node fields), zero beyond the grid."""
+    def padded_views(self, field):
+        """``at(dx, dy)``: a bond-grid field ``(..., nx, ny)`` (an extended state, or any stack
+        of node fields) at ``p + (dx, dy)`` for every ``p``, zero beyond the grid, all views
+        slices of one padded copy (``|dx|, |dy| <= reach``)."""
         R = self.reach
-        lead = ue.shape[:-2]
-        up = jnp.pad(ue, ((0, 0),) * len(lead) + ((R, R), (0, R)))
-        nx, ny = self.nx, self.ny
+        lead = field.shape[:-2]
+        fp = jnp.pad(field, ((0, 0),) * len(lead) + ((R, R), (R, R)))
+        nx, ny = field.shape[-2:]
         zeros = (0,) * len(lead)
-        return [jax.lax.slice(up, zeros + (R + dx, dy), lead + (R + dx + nx, dy + ny)) for dx, dy in self.offsets]
+
+        def at(dx: int, dy: int):
+            return jax.lax.slice(fp, zeros + (R + dx, R + dy), lead + (R + dx + nx, R + dy + ny))
+        return at
+
+    def neighbour_views(self, ue):
+        """``ue(p + d_b)`` for every offset of a bond-grid field ``(..., nx, ny)``, zero beyond the grid."""
+        at = self.padded_views(ue)
+        return [at(dx, dy) for dx, dy in self.offsets]
 
     @property
     def n_words(self) -> int:
@@ -158,12 +167,14 @@ class StencilBonds(eqx.Module):
     def shift_back(self, t, b: int):
         """``t(q - d_b)`` for a bond-grid field ``t`` (..., nx, ny): moves a bond value from
         the bond's first node to its second; zero where ``q - d_b`` is off the grid."""
-        R = self.reach
         dx, dy = self.offsets[b]
-        lead = t.shape[:-2]
-        tp = jnp.pad(t, ((0, 0),) * len(lead) + ((R, R), (R, 0)))
-        zeros = (0,) * len(lead)
-        return jax.lax.slice(tp, zeros + (R - dx, R - dy), lead + (R - dx + self.nx, R - dy + self.ny))
+        return self.padded_views(t)(-dx, -dy)
+
+    def share_behind(self, b: int):
+        """The mirror share ``(1, ny)`` of offset ``b``'s bond ending at each node (starting at
+        ``p - d_b``)."""
+        dy = self.offsets[b][1]
+        return jnp.pad(self.share[b], ((0, 0), (dy, 0)))[:, :self.ny]
 
     def node_sum(self, t):
         """Per state node: the sum of a bond-shaped field over the node's bonds (both ends)."""
