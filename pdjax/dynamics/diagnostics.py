@@ -34,9 +34,8 @@ SNAPSHOT_FIELDS = ("u", "v", "damage", "softening", "failed")
 
 def damage(bonds, soft):
     """Per state node: the fraction of its bond weight that is softened or broken, in [0, 1]."""
-    w = bonds.bond_weight
-    total = bonds.node_sum(w)
-    return bonds.node_sum(jnp.where(soft, w, 0.0)) / jnp.where(total > 0, total, 1.0)
+    total = bonds.node_weight(bonds.valid)
+    return bonds.node_weight(soft) / jnp.where(total > 0, total, 1.0)
 
 
 def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> dict:

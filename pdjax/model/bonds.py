@@ -12,7 +12,8 @@ diagnostics use without knowing which layout they hold:
   node mask (state shape, no component axis) of ``|x2| < eps``;
 * ``node_any(mask)``: per-node "any bond of this node is in ``mask``", in state shape;
   ``node_sum(t)``: per-node sum of a bond-shaped field over the node's bonds;
-  ``bond_weight``: the bond-shaped weight that damage fractions use;
+  ``bond_weight``: the bond-shaped weight that damage fractions use, ``node_weight(mask)``
+  its per-node sum over the bonds in ``mask``;
 * ``to_state(u)`` / ``from_state(s)``: between ``(N, 2)`` node arrays and the state shape;
   ``node_values(f)``: a per-node field of the state shape (no component axis) to ``(N,)``;
 * ``node_volume``: broadcastable to the state shape; ``x1``: node x1 coordinates, state shape
@@ -83,6 +84,10 @@ class PaddedBonds(eqx.Module):
     @property
     def bond_weight(self):
         return jnp.where(self.valid, self.coef, 0.0)
+
+    def node_weight(self, mask):
+        """Per node: the ``bond_weight`` of its bonds in the bond-shaped ``mask``."""
+        return self.node_sum(jnp.where(mask, self.bond_weight, 0.0))
 
     @property
     def n_bonds(self) -> int:

@@ -178,9 +178,10 @@ class StencilBonds(eqx.Module):
 
     def node_sum(self, t):
         """Per state node: the sum of a bond-shaped field over the node's bonds (both ends)."""
+        at = self.padded_views(t)
         out = jnp.sum(t, axis=0)
-        for b in range(len(self.offsets)):
-            out = out + self.shift_back(t[b], b)
+        for b, (dx, dy) in enumerate(self.offsets):
+            out = out + at(-dx, -dy)[b]
         return self.rows(out)
 
     @property
@@ -189,11 +190,22 @@ class StencilBonds(eqx.Module):
         empty slots; no mirror share, so a node near the mirror line counts its real bonds)."""
         return jnp.asarray(self.weights, self.dtype)[:, None, None] * self.valid
 
+    def node_weight(self, mask):
+        """Per state node: the ``bond_weight`` of its bonds (both ends) in the bond-shaped
+        boolean ``mask``, in one pass over the mask (the weights are compile-time constants)."""
+        mask = mask & self.valid
+        at = self.padded_views(mask)
+        out = jnp.zeros(mask.shape[1:], self.dtype)
+        for b, ((dx, dy), w) in enumerate(zip(self.offsets, self.weights)):
+            out = out + w * (mask[b].astype(self.dtype) + at(-dx, -dy)[b].astype(self.dtype))
+        return self.rows(out)
+
     def node_any(self, mask):
         """Per state node: does any of its bonds lie in the bond-shaped ``mask``?"""
+        at = self.padded_views(mask)
         out = jnp.any(mask, axis=0)
-        for b in range(len(self.offsets)):
-            out = out | self.shift_back(mask[b], b)
+        for b, (dx, dy) in enumerate(self.offsets):
+            out = out | at(-dx, -dy)[b]
         return self.rows(out)
 
 
