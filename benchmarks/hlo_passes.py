@@ -44,9 +44,8 @@ def analyse(horizon: float, precision: str) -> dict:
         bodies[m.group(1)] = m.group(2).count("\n") + 1
     mem = compiled.memory_analysis()
     B, nx, ny = np.asarray(model.bonds.valid).shape
-    item = jnp.dtype(state.u.dtype).itemsize
-    nodes = 2 * nx * (ny - model.bonds.ghost_rows)
-    minimum = 2 * (3 * nodes * item) + 2 * B * nx * ny  # u, v, a in and out; alive in and out (bool)
+    carried = [x for x in (state.u, state.v, state.a, state.alive, state.u_lo) if x is not None]
+    minimum = 2 * sum(int(np.asarray(x).nbytes) for x in carried)  # the state (packed alive) in and out
     out = {"horizon": horizon, "precision": precision, "bonds_slots": int(B * nx * ny), "offsets": int(B),
            "entry_fusions": len(fusions), "largest_fusions": sorted(bodies.values(), reverse=True)[:5],
            "argument_bytes": int(mem.argument_size_in_bytes), "output_bytes": int(mem.output_size_in_bytes),

@@ -6,13 +6,14 @@ per configuration, timing:
 * ``stored``: the previous fused kernel (each bond once at its first node; its force
   stored per offset and shifted onto the second node; ``g'`` from ``jax.grad``, which XLA
   evaluates through ``expm1``).  XLA compiles it to about three loop fusions per offset.
+* ``stored, closed g'``: the same with ``Material.dg`` (one ``exp`` per bond);
 * ``single-pass``: ``pdjax.model.fused.fused_force`` (each bond at both of its nodes,
   ``alive`` as packed bits, the closed-form ``g'``): one loop fusion for the force and one
   for the failure bits.
 * ``step``: a whole velocity-Verlet step with failure (the single-pass kernel, the SEN's
   loads, ``lax.scan`` of steps).
 
-The two kernels alternate in one process (best of 7 rounds), so each pair of figures saw the
+The kernels alternate in one process (best of 7 rounds), so each pair of figures saw the
 same machine.  ``--vector-width 256`` repeats the sweep with XLA's default preferred SIMD
 width (the command line sets 512, ``pdjax.cli``).  Each row records the fusions in the
 compiled program, CPU utilisation (CPU time over wall time, 2.0 = both cores busy) and the
@@ -34,14 +35,15 @@ SIZES = [8e-3, 5e-3, 4e-3, 2.5e-3, 2e-3, 1.25e-3, 1e-3, 0.625e-3]
 FLOAT64 = [2.5e-3, 1.25e-3, 0.625e-3]
 
 
-def stored_kernel(u, bonds, material, alive, k):
-    """The previous fused kernel (pdjax 0.2): bond force stored per offset, then shifted."""
+def stored_kernel(u, bonds, material, alive, k, closed_form=False):
+    """The previous fused kernel (pdjax 0.2): bond force stored per offset, then shifted;
+    ``g'`` by ``jax.grad`` (or ``Material.dg`` with ``closed_form``)."""
     import jax
     import jax.numpy as jnp
 
     from pdjax.model.energy import within_failure_strain
 
-    dg = jnp.vectorize(jax.grad(material.g))
+    dg = material.dg if closed_form else jnp.vectorize(jax.grad(material.g))
     views = bonds.neighbour_views(u)
     fx, fy, survivors = jnp.zeros_like(u[0]), jnp.zeros_like(u[1]), []
     scale = 1.0 / bonds.node_volume
@@ -80,15 +82,16 @@ def measure(args: dict) -> dict:
     u = jnp.asarray(rng.normal(size=bonds.state_shape) * 1e-7, dtype)
     words = bonds.pack(bonds.valid)
     stored = jax.jit(lambda u, a: stored_kernel(u, bonds, mat, a, model.k))
+    closed = jax.jit(lambda u, a: stored_kernel(u, bonds, mat, a, model.k, closed_form=True))
     single = jax.jit(lambda u, a: fused_force(u, bonds, mat, a, k=model.k))
     ref, new = stored(u, bonds.valid)[0], single(u, words)[0]
     rel = float(jnp.max(jnp.abs(ref - new)) / jnp.max(jnp.abs(ref)))
     nb = scene.meta["n_bonds"]
     n = max(3, int(2e7 / nb))
-    best = {"stored": 1e9, "single": 1e9}
-    cpu = {"stored": 0.0, "single": 0.0}
+    best = {"stored": 1e9, "closed": 1e9, "single": 1e9}
+    cpu = {"stored": 0.0, "closed": 0.0, "single": 0.0}
     for _ in range(7):
-        for name, fn, a in (("stored", stored, bonds.valid), ("single", single, words)):
+        for name, fn, a in (("stored", stored, bonds.valid), ("closed", closed, bonds.valid), ("single", single, words)):
             jax.block_until_ready(fn(u, a))
             t0, c0 = time.perf_counter(), cpu_seconds()
             for _ in range(n):
@@ -110,7 +113,7 @@ def measure(args: dict) -> dict:
         if wall < step_best:
             step_best, step_cpu = wall, (cpu_seconds() - c0) / steps
     return {**args, "nodes": scene.n_nodes, "bonds": nb, "max_rel_diff": rel,
-            "stored_ms": best["stored"] * 1e3, "single_ms": best["single"] * 1e3, "step_ms": step_best * 1e3,
+            "stored_ms": best["stored"] * 1e3, "closed_ms": best["closed"] * 1e3, "single_ms": best["single"] * 1e3, "step_ms": step_best * 1e3,
             "stored_rate": nb / best["stored"], "single_rate": nb / best["single"], "step_rate": nb / step_best,
             "stored_cpu_util": cpu["stored"] / best["stored"], "single_cpu_util": cpu["single"] / best["single"],
             "step_cpu_util": step_cpu / step_best,
@@ -141,15 +144,15 @@ def main(argv) -> None:
 
 def print_table(out) -> None:
     print(f"\nmachine: {out['machine']['cpu']}, {out['machine']['cores']} cores; XLA vector width {out['vector_width']}")
-    print("| eps (mm) | precision | nodes | unique bonds | stored ms | single-pass ms | speed-up | stored rate (/s) "
+    print("| eps (mm) | precision | nodes | unique bonds | stored ms | stored, closed g' ms | single-pass ms | speed-up | stored rate (/s) "
           "| single-pass rate (/s) | step ms | step rate (/s) | step CPU util | fusions stored / single / step | load before, after |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in out["rows"]:
         if "error" in r:
             print(f"| {r['horizon'] * 1e3:g} | {r['precision']} | error: {r['error']} |")
             continue
         print(f"| {r['horizon'] * 1e3:g} | {r['precision']} | {r['nodes']} | {r['bonds']} | {r['stored_ms']:.2f} "
-              f"| {r['single_ms']:.2f} | {r['stored_ms'] / r['single_ms']:.2f}x | {r['stored_rate']:.3g} "
+              f"| {r.get('closed_ms', float('nan')):.2f} | {r['single_ms']:.2f} | {r['stored_ms'] / r['single_ms']:.2f}x | {r['stored_rate']:.3g} "
               f"| {r['single_rate']:.3g} | {r['step_ms']:.2f} | {r['step_rate']:.3g} | {r['step_cpu_util']:.2f} "
               f"| {r['stored_fusions']} / {r['single_fusions']} / {r['step_fusions']} "
               f"| {r['load_before']:.2f}, {r['load_after']:.2f} |")

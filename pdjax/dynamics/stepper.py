@@ -92,11 +92,15 @@ def initial_state(model, u0=None, v0=None, material=None, compensated: bool | No
         v = jnp.asarray(model.initial_velocity, dtype)
     else:
         v = zeros
-    alive = model.initial_alive()
+    alive = _initial_alive(model) if model.failure else None
     if compensated is None:
         compensated = jnp.dtype(dtype) == jnp.float32
     u_lo = jnp.zeros_like(u) if compensated else None
     return _initial_state(model, u, v, alive, material or model.material, u_lo)
+
+
+#: The intact bonds in the carried form, one compiled program (packing is ~70 small operations).
+_initial_alive = eqx.filter_jit(lambda model: model.initial_alive())
 
 
 @eqx.filter_jit

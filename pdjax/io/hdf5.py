@@ -27,8 +27,8 @@ Layout (also in the README)::
                          convective_flux (F, 3, J/m^2), softened_energy (J/m), tip_speed
                          (m/s); settings as attributes of energy_release_rate
     /snapshots/t         (S,)   s
-    /snapshots/u, v      (S, N, 2) m, m/s
-    /snapshots/damage    (S, N) float64: fraction of each node's bond weight softened or broken
+    /snapshots/u, v      (S, N, 2) m, m/s, in the run's precision (float32 or float64)
+    /snapshots/damage    (S, N) run's precision: fraction of each node's bond weight softened or broken
     /snapshots/softening (S, N) bool: the softening zone
     /snapshots/failed    (S, N) bool: nodes with a broken bond (the failure set F)
     /checkpoint/*        the stepper state after the last checkpointed frame (u, v, a,
@@ -141,9 +141,10 @@ class ResultsWriter:
             self._create(self.series, "crack_tips", (MAX_TIPS, 2), np.float64, compress=False)
             self._create(self.series, "crack_tip_ids", (MAX_TIPS,), np.int64, compress=False)
             self.snaps.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(256,), dtype=np.float64)
+            real = np.dtype(attrs.get("precision", "float64"))  # float fields: the run's precision
             for name in fields:
                 tail, dtype = FIELDS[name]
-                self._create(self.snaps, name, (self.n,) + tail, dtype)
+                self._create(self.snaps, name, (self.n,) + tail, real if dtype == np.float64 else dtype)
             if state is not None:
                 group = self.file.create_group("checkpoint")
                 for name in CHECKPOINT:
