@@ -118,3 +118,38 @@ def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
     np.testing.assert_array_equal(again.series["t"], whole.series["t"])
     with pytest.raises(ValueError, match="other settings"):
         pdjax.simulate(scene, out=out, resume=True, **{**kw, "dt": 0.04e-6})
+
+
+def test_checkpoint_with_a_boolean_alive_resumes(tmp_path, scene, monkeypatch):
+    """A checkpoint written by pdjax 0.2 (``alive`` as the boolean ``(B, nx, ny)`` mask) resumes
+    to the same run: the mask is packed on reading and its dataset replaced on writing."""
+    import sys
+
+    import jax.numpy as jnp
+    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
+    whole = pdjax.simulate(scene, **kw)
+    out = str(tmp_path / "old.h5")
+    sim = sys.modules["pdjax.dynamics.simulate"]
+    real, calls = sim._advance, []
+
+    def flaky(*args):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt("session ended")
+        return real(*args)
+
+    monkeypatch.setattr(sim, "_advance", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        pdjax.simulate(scene, out=out, **kw)
+    monkeypatch.setattr(sim, "_advance", real)
+    with h5py.File(out, "a") as f:
+        words = f["checkpoint/alive"][...]
+        assert words.dtype == np.uint32
+        mask = np.asarray(scene.model.alive_mask(jnp.asarray(words)))
+        del f["checkpoint/alive"]
+        f["checkpoint/alive"] = mask
+    resumed = pdjax.simulate(scene, out=out, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.series["crack_tip"], whole.series["crack_tip"])
+    np.testing.assert_array_equal(resumed.snapshots["u"], whole.snapshots["u"])
+    with h5py.File(out, "r") as f:
+        assert f["checkpoint/alive"].dtype == np.uint32

@@ -123,6 +123,14 @@ class ResultsWriter:
             keep = int(np.sum(self.snaps["t"][...] <= t_last * (1 + 1e-12)))
             for name in self.snaps:
                 self.snaps[name].resize(keep, axis=0)
+            if state is not None and "checkpoint" in self.file:  # e.g. a boolean alive of pdjax 0.2
+                group = self.file["checkpoint"]
+                for name in CHECKPOINT:
+                    value = getattr(state, name)
+                    if value is not None and name in group and (group[name].shape != np.shape(value) or
+                                                                group[name].dtype != np.asarray(value).dtype):
+                        del group[name]
+                        group.create_dataset(name, data=np.asarray(value))
             self.file.attrs["status"] = "running"
         else:
             self.file = h5py.File(path, "w", libver="latest")

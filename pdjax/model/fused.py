@@ -20,7 +20,6 @@ boolean ``(B, nx, ny)`` array is packed on entry and returned unpacked.  The res
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 
