@@ -31,11 +31,15 @@ def plot_run(result, path) -> None:
             y_m = float(a.get("mirror_y", 0.0))
             x = np.concatenate([x, np.stack([x[:, 0], 2 * y_m - x[:, 1]], 1)])
             value = np.concatenate([value, value])
+        sen = a.get("scene") == "sen"
+        if sen:  # only the band shown (a million points cost the plot a gigabyte at 0.625 mm)
+            shown = np.abs(x[:, 1]) <= 15e-3
+            x, value = x[shown], value[shown]
         order = np.argsort(value)
         sc = ax2.scatter(x[order, 0] * 1e3, x[order, 1] * 1e3, s=0.4, c=value[order], cmap="Reds",
                          vmin=0, vmax=1, rasterized=True)
         fig.colorbar(sc, ax=ax2, shrink=0.8, label=key)
-        if a.get("scene") == "sen":
+        if sen:
             ax2.set_ylim(-15, 15)
         ax2.set_aspect("equal")
         ax2.set_title(f"{key} at t = {snaps['t'][-1] * 1e6:.0f} us")

@@ -270,13 +270,26 @@ def close_run(result, state, writer, bar, status: str, spent: float, resumed: bo
         bar.close()
     result.series = {k: np.asarray(v) for k, v in result.series.items()}
     result.series["crack_speed"] = crack_speed(result.series["t"], result.series["crack_length"])
-    result.snapshots = {k: np.asarray(v) for k, v in result.snapshots.items()}
+    result.snapshots = {k: _stack_releasing(v) for k, v in result.snapshots.items()}
     result.state = state
     if writer is not None:
         previous_wall = float(writer.file.attrs.get("wall_s", 0.0)) if resumed else 0.0
         writer.close(status, {"wall_s": spent + previous_wall}, {"crack_speed": result.series["crack_speed"]})
         if xdmf:
             write_xdmf(out)
+
+
+def _stack_releasing(frames: list) -> np.ndarray:
+    """``np.stack(frames)``, dropping each frame from the list once copied: the snapshots of a
+    long run are not held twice (0.28 GB per field at eps = 0.625 mm)."""
+    if not frames:
+        return np.asarray(frames)
+    first = np.asarray(frames[0])
+    out = np.empty((len(frames),) + first.shape, first.dtype)
+    for i in range(len(frames)):
+        out[i] = frames[i]
+        frames[i] = None
+    return out
 
 
 class CrackTracker:
