@@ -86,10 +86,8 @@ def test_dt_auto_is_below_the_limit_and_divides_the_save_interval(scene):
     np.testing.assert_allclose(res.series["t"], [0, 10e-6, 20e-6], rtol=1e-12, atol=1e-18)
 
 
-def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
-    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
-    whole = pdjax.simulate(scene, **kw)
-    out = str(tmp_path / "resume.h5")
+def _interrupt_after_three_frames(scene, out, kw, monkeypatch):
+    """Run into ``out`` and stop it (KeyboardInterrupt) in its fourth block."""
     import sys
     sim = sys.modules["pdjax.dynamics.simulate"]
     real, calls = sim._advance, []
@@ -104,6 +102,14 @@ def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         pdjax.simulate(scene, out=out, **kw)
     monkeypatch.setattr(sim, "_advance", real)
+    return sim
+
+
+def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
+    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
+    whole = pdjax.simulate(scene, **kw)
+    out = str(tmp_path / "resume.h5")
+    sim = _interrupt_after_three_frames(scene, out, kw, monkeypatch)
     assert pdjax.read_results(out).series["t"].shape == (4,)  # t = 0 and three frames
     resumed = pdjax.simulate(scene, out=out, resume=True, **kw)
     for k in ("t", "crack_tip", "strain_energy", "external_work"):
@@ -123,25 +129,11 @@ def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
 def test_checkpoint_with_a_boolean_alive_resumes(tmp_path, scene, monkeypatch):
     """A checkpoint written by pdjax 0.2 (``alive`` as the boolean ``(B, nx, ny)`` mask) resumes
     to the same run: the mask is packed on reading and its dataset replaced on writing."""
-    import sys
-
     import jax.numpy as jnp
     kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
     whole = pdjax.simulate(scene, **kw)
     out = str(tmp_path / "old.h5")
-    sim = sys.modules["pdjax.dynamics.simulate"]
-    real, calls = sim._advance, []
-
-    def flaky(*args):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt("session ended")
-        return real(*args)
-
-    monkeypatch.setattr(sim, "_advance", flaky)
-    with pytest.raises(KeyboardInterrupt):
-        pdjax.simulate(scene, out=out, **kw)
-    monkeypatch.setattr(sim, "_advance", real)
+    _interrupt_after_three_frames(scene, out, kw, monkeypatch)
     with h5py.File(out, "a") as f:
         words = f["checkpoint/alive"][...]
         assert words.dtype == np.uint32
