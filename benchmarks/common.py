@@ -25,6 +25,14 @@ def machine() -> dict:
             "jax": jax.__version__, "python": platform.python_version()}
 
 
+def write_result(name: str, data) -> str:
+    """Write ``data`` as JSON to ``benchmarks/results/<name>``; returns the path."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", name)
+    with open(path, "w") as f:
+        json.dump(data, f, indent=1)
+    return path
+
+
 def cpu_seconds() -> float:
     """User + system CPU time of this process, s."""
     import resource

@@ -13,13 +13,10 @@ numbers do not depend on the machine's load.  Writes ``benchmarks/results/hlo_pa
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import re
 
 import benchmarks  # noqa: F401  (x64 on)
-
-HERE = os.path.dirname(os.path.abspath(__file__))
+from benchmarks.common import write_result
 
 
 def analyse(horizon: float, precision: str) -> dict:
@@ -66,8 +63,7 @@ def main(argv=None) -> int:
               f"(largest {r['largest_fusions']} instructions), arguments {r['argument_bytes'] / 1e6:.1f} MB, "
               f"outputs {r['output_bytes'] / 1e6:.1f} MB, temporaries {r['temp_bytes'] / 1e6:.1f} MB; "
               f"minimum {r['minimum_bytes'] / 1e6:.1f} MB; traffic bound {r['traffic_over_minimum']:.1f} x minimum")
-    with open(os.path.join(HERE, "results", "hlo_passes.json"), "w") as f:
-        json.dump(rows, f, indent=1)
+    write_result("hlo_passes.json", rows)
     return 0
 
 

@@ -19,7 +19,6 @@ Writes ``benchmarks/results/initiation.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import time
@@ -27,8 +26,8 @@ import time
 import numpy as np
 
 import benchmarks  # noqa: F401  (the benchmarks package turns x64 on)
+from benchmarks.common import write_result
 
-HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def crossing_time(t, K, level):
@@ -110,8 +109,7 @@ def main(argv=None) -> int:
         out["study"].append(row)
         print(f"cohesive eps = {eps * 1e3:g} mm: first softening {row['first_softening'] * 1e6:.0f} us, tip + 2h at "
               f"{row['initiation_2h'] * 1e6:.0f} us, tip + eps at {row['initiation_eps'] * 1e6:.0f} us")
-    with open(os.path.join(HERE, "results", "initiation.json"), "w") as f:
-        json.dump(out, f, indent=1)
+    write_result("initiation.json", out)
     return 0
 
 

@@ -124,7 +124,7 @@ def measure(args: dict) -> dict:
 
 
 def main(argv) -> None:
-    from benchmarks.common import machine, run_child
+    from benchmarks.common import machine, run_child, write_result
 
     width = argv[argv.index("--vector-width") + 1] if "--vector-width" in argv else "512"
     env = {"XLA_FLAGS": f"--xla_cpu_prefer_vector_width={width}"}
@@ -137,8 +137,7 @@ def main(argv) -> None:
             print(json.dumps(row), flush=True)
     out = {"machine": machine(), "vector_width": int(width), "rows": rows}
     name = "kernel.json" if width == "512" else f"kernel_width{width}.json"
-    with open(os.path.join(os.path.dirname(__file__), "results", name), "w") as f:
-        json.dump(out, f, indent=1)
+    write_result(name, out)
     print_table(out)
 
 

@@ -46,36 +46,30 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not).
 
     ``alive`` is a packed ``(W, nx, ny)`` uint32 mask or a boolean ``(B, nx, ny)`` one
-    (default: every valid bond).  With ``k``, also applies irreversible failure in the same
-    pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds outside
-    ``breakable`` exempt) before the force, and returns ``(force, alive)`` with ``alive`` in
-    the form it was given."""
+    (default: every valid bond), read as it is.  With ``k``, also applies irreversible failure
+    in the same pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds
+    outside ``breakable`` exempt) before the force, and returns ``(force, alive)`` with
+    ``alive`` in the form it was given."""
     boolean = alive is None or alive.dtype == jnp.bool_
-    words = bonds.pack(bonds.valid if alive is None else alive) if boolean else alive
-    fixed = None
-    if k is not None and breakable is not None:
-        fixed = bonds.pack(~breakable) if breakable.dtype == jnp.bool_ else breakable
+    on_at = _mask_views(bonds, bonds.valid if alive is None else alive)
+    fixed_at = None if k is None or breakable is None else _mask_views(bonds, breakable)
     ue = bonds.extend(u)
-    at, at_word = bonds.padded_views(ue), bonds.padded_views(words)
-    at_fixed = None if fixed is None else bonds.padded_views(fixed)
-
+    at = bonds.padded_views(ue)
     fx = jnp.zeros_like(ue[0])
     fy = jnp.zeros_like(ue[1])
-    new = [jnp.zeros(ue.shape[1:], jnp.uint32) for _ in range(bonds.n_words)]
+    survivors = []
     share = bonds.share if bonds.ghost_rows else None
     for b, (dx, dy, ax, ay, cx, cy) in enumerate(_offset_constants(bonds, material)):
-        w, bit = b // 32, b % 32
         ahead, behind = at(dx, dy), at(-dx, -dy)
         z_out = (ahead[0] - ue[0]) * ax + (ahead[1] - ue[1]) * ay  # the bond p -> p + d
         z_in = (ue[0] - behind[0]) * ax + (ue[1] - behind[1]) * ay  # the bond p - d -> p
-        fix_out = fix_in = None
-        if fixed is not None:
-            fix_out = ((fixed[w] >> bit) & 1) == 1
-            fix_in = ((at_fixed(-dx, -dy)[w] >> bit) & 1) == 1
-        on_out = _alive_bit(words[w], bit, z_out, material, k, fix_out)
-        on_in = _alive_bit(at_word(-dx, -dy)[w], bit, z_in, material, k, fix_in)
+        on_out, on_in = on_at(b, 0, 0), on_at(b, -dx, -dy)
         if k is not None:
-            new[w] = new[w] | (on_out.astype(jnp.uint32) << bit)
+            keep_out, keep_in = material.surviving_z(z_out, k), material.surviving_z(z_in, k)
+            if fixed_at is not None:  # bonds outside ``breakable`` survive any strain
+                keep_out, keep_in = keep_out | ~fixed_at(b, 0, 0), keep_in | ~fixed_at(b, -dx, -dy)
+            on_out, on_in = on_out & keep_out, on_in & keep_in
+            survivors.append(on_out)
         t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
         t_in = jnp.where(on_in, material.well_slope(z_in), 0.0)
         if share is not None:
@@ -87,15 +81,14 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     force = bonds.fold(jnp.stack([fx, fy]))
     if k is None:
         return force
-    words = jnp.stack(new)
-    return force, (bonds.unpack(words) if boolean else words)
+    survivors = jnp.stack(survivors)
+    return force, (survivors if boolean else bonds.pack(survivors))
 
 
-def _alive_bit(word, bit: int, z, material, k, fixed):
-    """The bond's bit of ``word``, and, with ``k``, its survival of the strain ``z``
-    (``fixed``: the bond may not fail)."""
-    on = ((word >> bit) & 1) == 1
-    if k is None:
-        return on
-    keep = material.surviving_z(z, k)
-    return on & (keep if fixed is None else keep | fixed)
+def _mask_views(bonds, mask):
+    """``on(b, dx, dy)``: offset ``b``'s slot of a bond mask (packed bits or boolean) at
+    ``p + (dx, dy)``, False beyond the grid."""
+    at = bonds.padded_views(mask)
+    if mask.dtype == jnp.bool_:
+        return lambda b, dx, dy: at(dx, dy)[b]
+    return lambda b, dx, dy: ((at(dx, dy)[b // 32] >> (b % 32)) & 1) == 1

@@ -114,11 +114,8 @@ class Material(eqx.Module):
         """``g'(r) = 2 c beta r exp(-beta r^2)`` (``2 c beta r`` for ``r < 0`` with
         ``compression="elastic"``): the closed form of ``jax.grad(g)``, which the tests pin.
         It avoids the derivative of ``expm1``, which XLA evaluates as ``expm1 + 1``."""
-        slope = 2.0 * self.c * self.beta * r
-        cohesive = slope * jnp.exp(-self.beta * r * r)
-        if self.compression == "elastic":
-            return jnp.where(r < 0, slope, cohesive)
-        return cohesive
+        root = jnp.sqrt(self.beta)
+        return 2.0 * self.c * root * self.well_slope(root * r)
 
     def well_slope(self, z):
         """``g'`` in the scaled variable ``z = sqrt(beta) r``: ``g'(r) = 2 c sqrt(beta)
