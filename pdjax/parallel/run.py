@@ -33,9 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..dynamics.simulate import (CrackTracker, SimulationError, _positive, _progress, _resumable,
-                                 check_energy, close_run, resolve_time_step, restore_frames)
-from ..dynamics.stepper import State
-from ..io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, Result, ResultsWriter, check_writable,
+                                 _state_from, check_energy, close_run, resolve_time_step, restore_frames)
+from ..io.hdf5 import (MAX_TIPS, SERIES, SNAPSHOTS, Result, ResultsWriter, check_writable,
                        read_checkpoint, read_results)
 from . import stepping
 from .domain import ShardPlan
@@ -129,12 +128,7 @@ def simulate_sharded(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float
         saved = read_checkpoint(path) if previous is not None else None
         if saved is not None:
             arrays, done = saved
-            template = plan.gather_state(sstate)
-            if template.alive is not None:
-                arrays["alive"] = scene.model.carried_alive(jnp.asarray(arrays["alive"]))
-            restored = {k: None if getattr(template, k) is None else np.asarray(arrays[k], getattr(template, k).dtype)
-                        for k in CHECKPOINT}
-            sstate = plan.shard_state(State(**restored))
+            sstate = plan.shard_state(_state_from(plan.gather_state(sstate), arrays, scene.model))
             restore_frames(result, previous, done, tracker)
     writer = None
     if path is not None:
