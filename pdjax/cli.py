@@ -149,7 +149,7 @@ def _run_parser(sub):
                        description="Run a TOML deck: a file, or a bundled deck by name (" +
                                    ", ".join(_bundled()) + "). Writes OUT (HDF5), OUT with .xdmf "
                                    "(ParaView) and .png.")
-    p.add_argument("deck", help="deck file, or the name of a bundled deck")
+    p.add_argument("deck", nargs="?", help="deck file, or the name of a bundled deck")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a deck value, e.g. --set horizon=1.25e-3 --set run.t_end=1e-4 "
                         "(dotted keys, TOML values; repeatable)")
@@ -172,6 +172,8 @@ def run_deck_cli(args) -> int:
         for name, path in bundled().items():
             print(f"{name:20s} {path}")
         return 0
+    if args.deck is None:
+        raise ValueError("pdjax run needs a deck: a TOML file or a bundled deck name (pdjax run --list)")
     spec = read_deck(args.deck, args.set)
     _x64(spec.precision)
     t0 = time.perf_counter()

@@ -54,6 +54,23 @@ def _finite_steps(model, state, dt, n_steps: int):
     return jax.lax.scan(body, state, None, length=n_steps)[1]
 
 
+#: Environment variable that caps the end time of every run (s): a smoke test of a script or
+#: of the README's code blocks runs them as written, only shorter.  Unset: no cap.
+T_END_MAX_ENV = "PDJAX_T_END_MAX"
+
+
+def capped_t_end(t_end):
+    """``t_end``, or ``$PDJAX_T_END_MAX`` (s) where that is set and smaller."""
+    cap = os.environ.get(T_END_MAX_ENV)
+    if not cap:
+        return t_end
+    try:
+        cap = float(cap)
+    except ValueError:
+        raise ValueError(f"{T_END_MAX_ENV} must be a time in s, got {cap!r}") from None
+    return min(t_end, cap) if isinstance(t_end, (int, float, np.floating)) else t_end
+
+
 def _positive(name, value):
     if not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
@@ -120,6 +137,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         return simulate_sharded(scene, t_end, dt, save_every, out, snapshot_every, progress, state,
                                 checkpoint_every, resume, fields, xdmf, devices)
     t_start = time.perf_counter()
+    t_end = capped_t_end(t_end)
     _positive("t_end", t_end)
     _positive("save_every", save_every)
     dt = resolve_time_step(scene, dt, save_every)
