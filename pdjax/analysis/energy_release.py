@@ -192,7 +192,7 @@ def write_release_rates(path, rates: dict) -> None:
     settings as attributes of ``/series/energy_release_rate``."""
     import h5py
 
-    with h5py.File(path, "a") as f:
+    with h5py.File(path, "a", libver=("v110", "v110")) as f:  # readable by HDF5 1.10 (io/hdf5.py LIBVER)
         g = f["series"]
         for name, value in rates.items():
             if name == "attrs":

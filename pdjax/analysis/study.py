@@ -82,7 +82,7 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
     out = []
     for src in sorted(glob.glob(os.path.join(src_dir, "sen_eps*mm.h5"))):
         dst = os.path.join(dst_dir, os.path.basename(src))
-        with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+        with h5py.File(src, "r") as f, h5py.File(dst, "w", libver=("earliest", "v110")) as g:
             for k, v in f.attrs.items():
                 g.attrs[k] = v
             g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])

@@ -62,6 +62,11 @@ SNAPSHOTS = tuple(FIELDS)
 #: Series computed from the whole history when a run closes.
 END_SERIES = ("crack_speed",)
 CHECKPOINT = ("u", "v", "a", "alive", "u_lo", "step", "work", "power")
+#: HDF5 format bounds of every results file pdjax writes or appends to: objects in the
+#: formats of HDF5 1.10, which ParaView (HDF5 1.10) and h5dump 1.10/1.14 read.  (With
+#: ``libver="latest"`` h5py's HDF5 2.0 writes a layout message that HDF5 1.10 rejects.)
+#: The low bound is v110 as well: SWMR needs the version 3 superblock.
+LIBVER = ("v110", "v110")
 
 
 @dataclass
@@ -112,7 +117,7 @@ class ResultsWriter:
         self.path = path
         self.n = len(positions)
         if resume_frames is not None:
-            self.file = h5py.File(path, "a", libver="latest")
+            self.file = h5py.File(path, "a", libver=LIBVER)
             self.series, self.snaps = self.file["series"], self.file["snapshots"]
             for name in END_SERIES:
                 if name in self.series:
@@ -133,7 +138,7 @@ class ResultsWriter:
                         group.create_dataset(name, data=np.asarray(value))
             self.file.attrs["status"] = "running"
         else:
-            self.file = h5py.File(path, "w", libver="latest")
+            self.file = h5py.File(path, "w", libver=LIBVER)
             for k, v in attrs.items():
                 self.file.attrs[k] = _attr(v)
             self.file.attrs["status"] = "running"
@@ -202,7 +207,7 @@ class ResultsWriter:
         """End SWMR, then set ``status``, extra ``attrs`` and whole ``series`` computed at the end."""
         if self.file.id.valid:
             self.file.close()
-        with h5py.File(self.path, "a") as f:
+        with h5py.File(self.path, "a", libver=LIBVER) as f:
             f.attrs["status"] = status
             for k, v in (attrs or {}).items():
                 f.attrs[k] = _attr(v)

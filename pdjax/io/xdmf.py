@@ -115,7 +115,7 @@ def write_xdmf(h5_path, xdmf_path=None) -> str:
         times = snaps["t"][:n_steps] if has_t else np.arange(n_steps, dtype=float)
 
     def write_companion(tmp):
-        with h5py.File(tmp, "w") as g:
+        with h5py.File(tmp, "w", libver=("earliest", "v110")) as g:  # HDF5 1.10 readers (ParaView)
             g.create_dataset("topology", data=np.arange(n, dtype=np.int64)[:, None], compression="gzip",
                              shuffle=True)
             for name, (shape, dtype) in fields.items():
