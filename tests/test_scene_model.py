@@ -251,7 +251,7 @@ def test_float64_scene_needs_x64_and_import_leaves_jax_alone():
     code = ("import jax, pdjax, pytest\n"
             "assert not jax.config.jax_enable_x64\n"
             "with pytest.raises(ValueError, match='64-bit mode'):\n"
-            "    pdjax.sen(horizon=0.01)\n"
+            "    pdjax.sen(horizon=0.01, precision='float64')\n"
             "s = pdjax.sen(horizon=0.01, precision='float32')\n"
             "assert str(s.material.c.dtype) == 'float32'\n"
             "assert not jax.config.jax_enable_x64\n")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+from ..model.precision import default_precision
 from .builder import build
 from .scene import Scene
 from .spec import Body, CrackLine, Load, MaterialSpec, PreCrack, Region, Run, SceneSpec, Symmetry
@@ -37,7 +38,7 @@ def sen_spec(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", 
              c: float | None = None, beta: float | None = None,
              f0: float = 1e10, ramp_time: float = 350e-6, notch_length: float = 0.025,
              width: float = 0.1, height: float = 0.3, layout: str = "stencil",
-             precision: str = "float64", symmetric: bool = False, notch: str = "slit",
+             precision: str | None = None, symmetric: bool = False, notch: str = "slit",
              t_end: float = 560e-6, dt="auto", save_every: float = 10e-6) -> SceneSpec:
     """The ``SceneSpec`` of the single edge notch (arguments as ``sen``)."""
     for name, value, unit in (("f0", f0, "Pa/s"), ("ramp_time", ramp_time, "s"),
@@ -77,7 +78,7 @@ def sen_spec(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", 
         material=MaterialSpec(E, Gc, rho, influence, bool(failure), k, preset, c, beta),
         run=Run(t_end, dt, save_every), loads=loads,
         symmetry=Symmetry(0.0 if symmetric else None), crack_line=CrackLine(0.0, notch_length),
-        layout=layout, precision=precision)
+        layout=layout, precision=default_precision() if precision is None else precision)
 
 
 def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
@@ -96,7 +97,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         layout: ``"stencil"`` (grid shifts, fused kernel) or ``"padded"`` (neighbour table,
             ``-grad PD``).
         kernel: ``"fused"`` (stencil only) or ``"grad"``; default by layout.
-        precision: ``"float64"`` (needs JAX's x64 mode on) or ``"float32"``.
+        precision: ``"float64"`` (needs JAX's x64 mode on) or ``"float32"``; default: JAX's
+            mode when called, ``"float64"`` if ``jax_enable_x64`` is on, else ``"float32"``.
         notch: ``"slit"`` (default), ``"rectangle"`` or ``"rounded"`` (module docstring).
         symmetric: integrate the upper half only, mirrored across ``x2 = 0`` (``u1`` even,
             ``u2`` odd); stencil layout only.  Positions and fields are the upper half's;

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from ..dynamics.time_functions import time_function
 from ..model.material import COMPRESSION, INFLUENCES
-from ..model.precision import PRECISIONS
+from ..model.precision import PRECISIONS, default_precision
 
 SHAPES = ("rectangle", "disc", "polygon", "edge")
 EDGES = ("top", "bottom", "left", "right")
@@ -271,7 +271,11 @@ class Run:
 @dataclass(frozen=True)
 class SceneSpec:
     """A whole scene: the horizon ``eps`` (m), ``m = eps / h``, body, material, loads,
-    symmetry, run settings, probes, and the bond ``layout`` and ``precision``."""
+    symmetry, run settings, probes, and the bond ``layout`` and ``precision``.
+
+    ``precision`` is ``"float64"`` or ``"float32"``; left out, it follows JAX's mode when the
+    spec is made (``default_precision``): ``"float64"`` while ``jax_enable_x64`` is on, else
+    ``"float32"``.  ``"float64"`` without x64 is refused at build, with how to turn it on."""
 
     horizon: float
     body: Body
@@ -284,7 +288,7 @@ class SceneSpec:
     probes: tuple[Probe, ...] = ()
     crack_line: Optional[CrackLine] = None
     layout: str = "stencil"
-    precision: str = "float64"
+    precision: str = field(default_factory=default_precision)
 
     def __post_init__(self):
         positive("horizon", self.horizon, "m")
