@@ -38,12 +38,26 @@ Layout (also in the README)::
 
 Energies are per metre of thickness (plane strain).  The file is written in HDF5's
 single-writer/multiple-reader mode: another process may open it while the run writes,
-``h5py.File(path, "r", libver="latest", swmr=True)``, and ``refresh()`` its datasets.
-An XDMF file beside it (``io/xdmf.py``) opens the snapshots in ParaView.
+``h5py.File(path, "r", swmr=True)``, and ``refresh()`` its datasets.  Every object is
+written in the formats of HDF5 1.10 (``LIBVER``), so any HDF5 >= 1.10 reader opens it
+(ParaView, h5dump).  An XDMF file beside it (``io/xdmf.py``) opens the snapshots in ParaView.
+
+Nothing saved is lost:
+
+* one writer at a time: ``WriterLock`` (``<path>.lock`` beside the file, flock'ed while the
+  writer runs; ``ResultsBusy`` for a second one);
+* a writer killed mid-run (SIGKILL, power cut) leaves the file's "open for write" flags set,
+  which plain HDF5 opens refuse: ``read_results`` and ``read_checkpoint`` read it as a SWMR
+  reader (every frame flushed before the kill), and ``ResultsWriter(..., resume_frames=)``
+  rewrites it (``repair``) before continuing it;
+* ``ResultsWriter.close`` sets the status without HDF5 file locking, so a SWMR reader open
+  in another process does not stop it.
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
 from dataclasses import dataclass, field
 
@@ -102,6 +116,140 @@ def check_writable(path) -> None:
         raise ValueError(f"cannot write {path}: permission denied")
 
 
+class ResultsBusy(ValueError):
+    """Another process holds the writer lock of a results file."""
+
+
+class WriterLock:
+    """The exclusive right to write the results file ``path``: ``flock(LOCK_EX | LOCK_NB)``
+    on ``<path>.lock`` beside it, which holds the pid of its holder.
+
+    ``acquire()`` raises ``ResultsBusy`` (naming the file and the holder's pid) while another
+    process, or another ``WriterLock`` of this process, holds it.  The lock is re-entrant:
+    each ``acquire()`` of a held lock counts, and the lock is let go (and the lock file
+    removed) by the ``release()`` that matches the first ``acquire()``.  So a driver can take
+    it before it decides to resume or overwrite and hand it to ``ResultsWriter(..., lock=)``,
+    which acquires and releases it once more.  Also a context manager (``with
+    WriterLock(path):``).  The kernel lets go of a ``flock`` when its process dies, so a
+    killed writer leaves at most a stale lock file, never a stale lock."""
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        self.lock_path = self.path + ".lock"
+        self._fd = None
+        self._depth = 0
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def acquire(self) -> "WriterLock":
+        if self._fd is not None:
+            self._depth += 1
+            return self
+        while True:
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                if err.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                    os.close(fd)
+                    raise
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                os.close(fd)
+                who = f"process {holder}" if holder.isdigit() else "another process"
+                if holder == str(os.getpid()):
+                    who += " (this process, through another WriterLock)"
+                raise ResultsBusy(f"{self.path} is being written by {who} (lock file {self.lock_path}); "
+                                  f"wait for that run to end or choose another output file") from None
+            try:  # the file locked may be one a releasing holder has just removed: lock the one in place
+                same = os.path.samestat(os.fstat(fd), os.stat(self.lock_path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd, self._depth = fd, 1
+        return self
+
+    def release(self) -> None:
+        """Undo one ``acquire()``; the last one removes the lock file and lets the lock go."""
+        if self._fd is None:
+            return
+        self._depth -= 1
+        if self._depth > 0:
+            return
+        try:
+            os.unlink(self.lock_path)  # while still locked: no other process holds this file
+        except FileNotFoundError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "WriterLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+#: The superblock (versions 2 and 3) has the file consistency flags at byte 11: bit 0 "open
+#: for write", bit 2 "open for SWMR write"; a writer that dies leaves them set.
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def left_open(path) -> bool:
+    """Whether ``path``'s superblock says a writer has it open: true while a writer runs and
+    after one died (killed, power cut) without closing it; HDF5 then refuses to open it
+    except in SWMR read mode (``open_results``) until ``repair`` rewrites it."""
+    with open(path, "rb") as f:
+        head = f.read(12)
+    return len(head) == 12 and head[:8] == _SIGNATURE and head[8] >= 2 and head[11] & 0x05 != 0
+
+
+def open_results(path) -> h5py.File:
+    """Open a results file read-only: a finished one, one being written, or one whose writer
+    was killed (its consistency flags still set: read through SWMR, which ignores them)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        if not os.path.exists(path):
+            raise
+        return h5py.File(path, "r", swmr=True)
+
+
+def repair(path, lock: WriterLock | None = None) -> bool:
+    """Make a results file whose writer died writable again; returns whether it had to.
+
+    HDF5 keeps the "open for write" flags of a killed writer in the file and refuses to
+    open it for writing (h5py has no ``H5Fclear``).  Everything the file holds, as a SWMR
+    reader sees it (every frame flushed before the kill), is copied object by object
+    (``H5Ocopy``: datasets keep their chunks, filters and unlimited dimensions) into a
+    temporary file in the same folder, which is then renamed over it.  Takes the writer
+    lock (``lock`` if given, re-entrantly), so it never touches a file that is really being
+    written.  Costs one copy of the file."""
+    path = os.fspath(path)
+    with (lock if lock is not None else WriterLock(path)):
+        if not left_open(path):
+            return False
+        folder, name = os.path.split(os.path.abspath(path))
+        tmp = os.path.join(folder, f".{name}.{os.getpid()}.repair.tmp")
+        try:
+            with h5py.File(path, "r", swmr=True) as src, h5py.File(tmp, "w", libver=LIBVER) as dst:
+                for k, v in src.attrs.items():
+                    dst.attrs[k] = v
+                for key in src:
+                    src.copy(src[key], dst, key)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+    return True
+
+
 class ResultsWriter:
     """Appends frames to a results file as they are computed (resizable datasets, SWMR).
 
@@ -109,14 +257,30 @@ class ResultsWriter:
     the series named in ``series``, ``/series/crack_tips``, the snapshot ``fields`` and,
     with ``state``, the checkpoint.  ``resume_frames=None`` starts a new file; an integer
     reopens an existing one and keeps its first ``resume_frames`` frames (and the
-    snapshots among them).  Attributes are written before SWMR starts and after it ends
-    (``close`` reopens the file to set ``status``)."""
+    snapshots among them); a file whose writer was killed is first rewritten (``repair``).
+    Attributes are written before SWMR starts and after it ends (``close`` reopens the file
+    to set ``status``).
+
+    The writer holds the file's ``WriterLock`` from its creation to ``close``: ``lock``, one
+    the caller already holds (acquired once more, released once by ``close``), else its own
+    (``ResultsBusy`` if another process writes the file)."""
 
     def __init__(self, path, attrs: dict, positions, volumes, series=SERIES, fields=SNAPSHOTS,
-                 state=None, resume_frames: int | None = None):
-        self.path = path
+                 state=None, resume_frames: int | None = None, lock: WriterLock | None = None):
+        self.path = os.fspath(path)
+        self.lock = (lock if lock is not None else WriterLock(self.path)).acquire()
+        self._closed = False
+        try:
+            self._open(attrs, positions, volumes, series, fields, state, resume_frames)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _open(self, attrs, positions, volumes, series, fields, state, resume_frames):
+        path = self.path
         self.n = len(positions)
         if resume_frames is not None:
+            repair(path, self.lock)
             self.file = h5py.File(path, "a", libver=LIBVER)
             self.series, self.snaps = self.file["series"], self.file["snapshots"]
             for name in END_SERIES:
@@ -204,22 +368,32 @@ class ResultsWriter:
         self.file.flush()
 
     def close(self, status: str = "complete", attrs: dict | None = None, series: dict | None = None) -> None:
-        """End SWMR, then set ``status``, extra ``attrs`` and whole ``series`` computed at the end."""
-        if self.file.id.valid:
-            self.file.close()
-        with h5py.File(self.path, "a", libver=LIBVER) as f:
-            f.attrs["status"] = status
-            for k, v in (attrs or {}).items():
-                f.attrs[k] = _attr(v)
-            for k, v in (series or {}).items():
-                if k in f["series"]:
-                    del f["series"][k]
-                f["series"][k] = np.asarray(v)
+        """End SWMR, then set ``status``, extra ``attrs`` and whole ``series`` computed at the
+        end, and let go of the writer lock.  The file is reopened without HDF5's file
+        locking: we hold the writer lock, and a SWMR reader open in another process (which
+        holds an HDF5 file lock) must not make the run lose its status."""
+        if self._closed:
+            return
+        try:
+            if self.file.id.valid:
+                self.file.close()
+            with h5py.File(self.path, "a", libver=LIBVER, locking=False) as f:
+                f.attrs["status"] = status
+                for k, v in (attrs or {}).items():
+                    f.attrs[k] = _attr(v)
+                for k, v in (series or {}).items():
+                    if k in f["series"]:
+                        del f["series"][k]
+                    f["series"][k] = np.asarray(v)
+        finally:
+            self._closed = True
+            self.lock.release()
 
 
 def read_checkpoint(path) -> tuple[dict, int] | None:
-    """``(arrays, frame)`` of a file's checkpoint, or None."""
-    with h5py.File(path, "r") as f:
+    """``(arrays, frame)`` of a file's checkpoint, or None (also of a file whose writer was
+    killed, read in SWMR mode)."""
+    with open_results(path) as f:
         if "checkpoint" not in f:
             return None
         g = f["checkpoint"]
@@ -230,14 +404,21 @@ def read_checkpoint(path) -> tuple[dict, int] | None:
 
 
 def read_results(path) -> Result:
-    """Read a results file written by ``simulate``."""
-    try:
-        f = h5py.File(path, "r")
-    except OSError:  # still being written: read what is there in SWMR mode
-        f = h5py.File(path, "r", libver="latest", swmr=True)
-    with f:
+    """Read a results file written by ``simulate`` (one still being written, or whose writer
+    was killed, is read as a SWMR reader sees it)."""
+    with open_results(path) as f:
         attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
         res = Result(attrs, f["mesh/positions"][...], f["mesh/volumes"][...])
         res.series = {k: f["series"][k][...] for k in f["series"]}
         res.snapshots = {k: f["snapshots"][k][...] for k in f["snapshots"]}
     return res
+
+
+def open_results(path):
+    """``(file, live)``: a results file opened read-only.  ``live`` is True when it could not
+    be opened plainly (another process is writing it, or a writer was killed): it is then
+    opened without file locking, as a SWMR reader, and shows what has been flushed."""
+    try:
+        return h5py.File(path, "r"), False
+    except OSError:
+        return h5py.File(path, "r", libver="latest", swmr=True, locking=False), True
