@@ -412,13 +412,3 @@ def read_results(path) -> Result:
         res.series = {k: f["series"][k][...] for k in f["series"]}
         res.snapshots = {k: f["snapshots"][k][...] for k in f["snapshots"]}
     return res
-
-
-def open_results(path):
-    """``(file, live)``: a results file opened read-only.  ``live`` is True when it could not
-    be opened plainly (another process is writing it, or a writer was killed): it is then
-    opened without file locking, as a SWMR reader, and shows what has been flushed."""
-    try:
-        return h5py.File(path, "r"), False
-    except OSError:
-        return h5py.File(path, "r", libver="latest", swmr=True, locking=False), True
