@@ -73,3 +73,16 @@ def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
     assert fit.loss_history[-1] < 1e-12 * fit.loss_history[0]
     E_true = pdjax.calibration.virtual_tests.measure(true["c"], true["beta"], 0.01, 4)["E"]
     assert fit.moduli["E"] == pytest.approx(E_true, rel=1e-6)
+
+
+def test_end_time_cap_shortens_observe_and_identify(scene, monkeypatch):
+    """``$PDJAX_T_END_MAX`` caps ``observe`` and ``identify`` as it caps ``simulate``: the
+    capped observation is the first frames of the full one, and ``identify`` fits a full-length
+    record on those frames."""
+    full = pdjax.observe(scene, POINTS, 30e-6, save_every=5e-6)
+    monkeypatch.setenv("PDJAX_T_END_MAX", "1e-5")
+    capped = pdjax.observe(scene, POINTS, 30e-6, save_every=5e-6)
+    assert capped.shape == (3,) + full.shape[1:] and full.shape[0] == 7
+    np.testing.assert_array_equal(np.asarray(capped), np.asarray(full)[:3])
+    fit = pdjax.identify(scene, POINTS, full, params=("c",), save_every=5e-6, steps=0)
+    assert fit.loss_history[0] < 1e-12  # the scene's own c on the frames up to the cap

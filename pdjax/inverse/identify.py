@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .observe import observe_fn
+from .observe import capped_t_end, observe_fn
 
 #: Backtracking line search: sufficient-decrease constant and most halvings of the step.
 ARMIJO = 1e-4
@@ -63,7 +63,8 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
         params: names of the constants to fit (of ``c``, ``beta``, ``rho``, ``f0``, load names).
         start: starting values by name (default: the scene's).
         steps: most L-BFGS iterations.
-        t_end: end of the observation, s (default: from the length of ``observed``).
+        t_end: end of the observation, s (default: from the length of ``observed``;
+            ``$PDJAX_T_END_MAX`` caps it and the fit uses the frames up to the cap).
         dt, save_every: as ``observe``.
         rtol: stop when the loss changes by less than this fraction.
         progress: a callable ``(iteration, loss, params)`` called after each iteration.
@@ -77,6 +78,8 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
     if t_end is None:
         t_end = (observed.shape[0] - 1) * save_every
     fn = observe_fn(scene, points, t_end, dt, save_every)
+    if len(fn.times) < observed.shape[0] and capped_t_end(t_end) < t_end:
+        observed = observed[:len(fn.times)]  # $PDJAX_T_END_MAX shortened the run: its first frames
     if len(fn.times) != observed.shape[0]:
         raise ValueError(f"observed has {observed.shape[0]} frames; t_end and save_every give {len(fn.times)}")
     attrs = scene.attrs()

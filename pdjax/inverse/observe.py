@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.simulate import resolve_time_step
+from ..dynamics.simulate import capped_t_end, resolve_time_step
 from ..dynamics.stepper import initial_state, rollout
 
 #: Constants ``observe`` differentiates with respect to (and load values by load name).
@@ -113,6 +113,7 @@ def observation_times(scene, t_end: float, dt="auto", save_every: float = 10e-6)
     for name, value in (("t_end", t_end), ("save_every", save_every)):
         if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
+    t_end = capped_t_end(t_end)  # $PDJAX_T_END_MAX, as in simulate
     dt = resolve_time_step(scene, dt, save_every)
     per_save = max(1, int(round(save_every / dt)))
     n_outer = max(1, int(round(t_end / (per_save * dt))))
@@ -126,7 +127,8 @@ def observe(scene, points, t_end: float, dt="auto", save_every: float = 10e-6, p
     Args:
         scene: a ``Scene``.
         points: ``(P, 2)`` points of the body, m (interpolated; module docstring).
-        t_end: end time, s (rounded to whole saves).
+        t_end: end time, s (rounded to whole saves; ``$PDJAX_T_END_MAX`` caps it, as in
+            ``simulate``).
         dt: time step, s, or ``"auto"`` (as ``simulate``; fixed from the scene's constants,
             not from ``params``).
         save_every: interval of the observations, s.
