@@ -9,9 +9,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_run(result, path) -> None:
-    """Crack tip (the SEN's) or crack length against time, and the damage (or the softening
-    zone) at the last snapshot over the whole body."""
+def plot_run(result, path) -> tuple:
+    """Crack tip (the SEN's) or crack length against time, and a node field of the last
+    snapshot over the whole body: the damage, else the softening zone, else the failure set,
+    else ``|u|`` (or ``|v|``), whichever the run saved; the panel's title names the field, the
+    time of that snapshot, and what the run did not save.  Returns the two panels' titles."""
     s, snaps, a = result.series, result.snapshots, result.attrs
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1, 1.1]})
     if "crack_tip" in s:
@@ -23,10 +25,13 @@ def plot_run(result, path) -> None:
     ax1.set_xlabel("t (us)")
     ax1.set_title(f"{a.get('scene', '')}: eps = {a['horizon'] * 1e3:g} mm, m = {a['m']:g}, preset {a['preset']}")
     ax1.grid(alpha=0.3)
-    if len(snaps.get("t", [])):
-        x = result.positions
-        key = "damage" if "damage" in snaps else "softening"
+    saved = [k for k in FIGURE_FIELDS if k in snaps]
+    if len(snaps.get("t", [])) and saved:
+        key = saved[0]
         value = np.asarray(snaps[key][-1], float)
+        if value.ndim == 2:  # a vector field (u, v): its magnitude, the same on a mirror image
+            value = np.hypot(value[:, 0], value[:, 1])
+        x = result.positions
         if a.get("symmetric"):  # a mirrored half: show the whole body
             y_m = float(a.get("mirror_y", 0.0))
             x = np.concatenate([x, np.stack([x[:, 0], 2 * y_m - x[:, 1]], 1)])
@@ -36,18 +41,42 @@ def plot_run(result, path) -> None:
             shown = np.abs(x[:, 1]) <= 15e-3
             x, value = x[shown], value[shown]
         order = np.argsort(value)
-        sc = ax2.scatter(x[order, 0] * 1e3, x[order, 1] * 1e3, s=0.4, c=value[order], cmap="Reds",
-                         vmin=0, vmax=1, rasterized=True)
-        fig.colorbar(sc, ax=ax2, shrink=0.8, label=key)
+        vector = key in ("u", "v")
+        top = float(value.max()) if vector and len(value) and value.max() > 0 else 1.0
+        sc = ax2.scatter(x[order, 0] * 1e3, x[order, 1] * 1e3, s=0.4, c=value[order],
+                         cmap="viridis" if vector else "Reds", vmin=0, vmax=top, rasterized=True)
+        label = {"u": "|u| (m)", "v": "|v| (m/s)"}.get(key, key)
+        fig.colorbar(sc, ax=ax2, shrink=0.8, label=label)
         if sen:
             ax2.set_ylim(-15, 15)
         ax2.set_aspect("equal")
-        ax2.set_title(f"{key} at t = {snaps['t'][-1] * 1e6:.0f} us")
+        t_frame = float(snaps["t"][-1])
+        title = f"{label} at t = {_us(t_frame)} us"
+        t_run = float(np.asarray(s["t"])[-1]) if len(s.get("t", [])) else t_frame
+        if t_run > t_frame * (1 + 1e-9) + 1e-15:
+            title += f" (the last snapshot; the run ended at {_us(t_run)} us)"
+        if key != "damage":  # the figure's usual field is missing: say so
+            title += f"\n(no damage saved; the run's fields: {', '.join(saved)})"
+        ax2.set_title(title, fontsize=10)
         ax2.set_xlabel("x1 (mm)")
         ax2.set_ylabel("x2 (mm)")
+    else:
+        title = "no node fields saved" if not saved else "no snapshot saved"
+        ax2.text(0.5, 0.5, title, ha="center", va="center", transform=ax2.transAxes)
+        ax2.set_axis_off()
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+    return ax1.get_title(), title
+
+
+#: The node fields ``plot_run`` can draw, the first the run saved.
+FIGURE_FIELDS = ("damage", "softening", "failed", "u", "v")
+
+
+def _us(t: float) -> str:
+    """A time in us with the digits that tell saves apart (42, 42.5, 0.189)."""
+    return f"{t * 1e6:.4g}"
 
 
 # --------------------------------------------------------------------------- the horizon study
