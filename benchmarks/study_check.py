@@ -74,7 +74,7 @@ def compare_precision(path, reference: dict) -> dict | None:
 
 def main(argv=None) -> int:
     from pdjax.analysis.energy_release import add_release_rates, format_kinetic_table, kinetic_relation
-    from pdjax.analysis.hypotheses import TIMES, _clean
+    from pdjax.analysis.hypotheses import TIMES, json_safe
     from pdjax.analysis.plotting import plot_kinetic_relation, study_files
     from pdjax.analysis.strains import strain_conditions
 
@@ -106,7 +106,7 @@ def main(argv=None) -> int:
             c = strain_conditions(f, t)
             c["file"] = os.path.relpath(f)
             summary["strain_conditions"].append(c)
-    summary = _clean(summary)
+    summary = json_safe(summary)
     with open(os.path.join(OUT, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     lines = ["## Time step: dt = auto against dt/2", "",

@@ -3,16 +3,19 @@
 Implements Lipton & Jha, "Classic dynamic fracture recovered as the limit of a nonlocal
 peridynamic model: the single edge notch in tension", and a 2-D scene model with TOML decks.
 
-``import pdjax`` leaves JAX's configuration alone.  Float64 scenes (the default) need JAX's
-64-bit mode: ``jax.config.update("jax_enable_x64", True)`` first; building one without it
-raises an error that says so.  The calibration switches x64 on for itself, locally.
+``import pdjax`` leaves JAX's configuration alone.  A scene's precision follows JAX's mode
+unless it is named: ``pdjax.sen()``, a ``SceneSpec`` or a deck without ``precision`` is float64
+while JAX's 64-bit mode is on (``jax.config.update("jax_enable_x64", True)``), float32 otherwise.
+An explicit ``precision="float64"`` with x64 off raises an error that says how to turn it on.
+The calibration switches x64 on for itself, locally; the command line turns it on for float64.
 """
 
 from ._version import __version__
 from .calibration.fit import calibrate
 from .compilation_cache import enable_compilation_cache
 from .dynamics.model import Model
-from .dynamics.simulate import SimulationError, simulate
+from .driver import simulate
+from .dynamics.guards import SimulationError
 from .dynamics.stability import critical_time_step
 from .dynamics.stepper import State, initial_state, rollout, step
 from .inverse import identify, observe

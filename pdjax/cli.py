@@ -18,6 +18,28 @@ import numpy as np
 DEFAULT_DT = "auto"
 
 
+def _time_step(text: str):
+    """``--dt``: a time in s, or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a time step in s (e.g. 2e-8) or 'auto', got {text!r}") from None
+
+
+def _output_arguments(p) -> None:
+    """What a run does with an existing results file, and its checkpoints."""
+    g = p.add_argument_group("results file")
+    g.add_argument("--overwrite", action="store_true", help="replace an existing results file (default: refused)")
+    g.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run in OUT from its last checkpoint (same settings)")
+    g.add_argument("--checkpoint-every", type=int, default=1, metavar="N",
+                   help="store the stepper state in OUT every N saves, for --resume (default 1; 0: never)")
+    g.add_argument("--allow-large", action="store_true",
+                   help="run a scene or a run past this machine's memory, disk or an hour (default: refused)")
+
+
 def _sen_parser(sub):
     p = sub.add_parser("sen", help="run the single edge notch in tension (paper, section 6)",
                        description="Run the single edge notch. Default: eps = 2.5 mm, m = 4, "
@@ -35,7 +57,7 @@ def _sen_parser(sub):
     p.add_argument("--Gc", type=float, default=500.0, help="fracture toughness target, J/m^2")
     p.add_argument("--rho", type=float, default=1200.0, help="density, kg/m^3")
     p.add_argument("--f0", type=float, default=1e10, help="load rate, Pa/s")
-    p.add_argument("--dt", default=DEFAULT_DT, help="time step in s, or 'auto' (default: auto)")
+    p.add_argument("--dt", default=DEFAULT_DT, type=_time_step, help="time step in s, or 'auto' (default: auto)")
     p.add_argument("--t-end", type=float, default=560e-6, help="end time in s (default 5.6e-4)")
     p.add_argument("--save-every", type=float, default=10e-6, help="save interval in s (default 1e-5)")
     p.add_argument("--snapshot-every", type=int, default=1, help="keep fields every n saves")
@@ -54,6 +76,7 @@ def _sen_parser(sub):
     p.add_argument("--no-release-rate", action="store_true",
                    help="do not measure the running tip's energy release rate after the run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _output_arguments(p)
     _parallel_arguments(p)
 
 
@@ -66,7 +89,7 @@ def _study_parser(sub):
     p.add_argument("--horizons", default="2.5e-3,1.25e-3,0.625e-3", help="comma-separated horizons, m")
     p.add_argument("--preset", default="calibrated", choices=["calibrated", "paper"])
     p.add_argument("--m", type=float, default=4)
-    p.add_argument("--dt", default="auto",
+    p.add_argument("--dt", default="auto", type=_time_step,
                    help="time step in s, or 'auto' (default: 0.4 x the stability limit at each horizon; paper 2e-8)")
     p.add_argument("--t-end", type=float, default=560e-6)
     p.add_argument("--precision", default="float32", choices=["float64", "float32"],
@@ -83,7 +106,7 @@ def run_study_cli(args) -> int:
     from pdjax.analysis.study import run_study
 
     horizons = [float(x) for x in args.horizons.split(",") if x.strip()]
-    dt = args.dt if args.dt == "auto" else float(args.dt)
+    dt = args.dt
     summary = run_study(horizons, preset=args.preset, out_dir=args.out_dir, dt=dt,
                         t_end=args.t_end, symmetric=not args.full_domain, precision=args.precision,
                         m=args.m, progress=not args.quiet, notch=args.notch)
@@ -157,6 +180,7 @@ def _run_parser(sub):
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--list", action="store_true", help="list the bundled decks and exit")
+    _output_arguments(p)
     _parallel_arguments(p)
 
 
@@ -178,9 +202,18 @@ def run_deck_cli(args) -> int:
     _x64(spec.precision)
     t0 = time.perf_counter()
     path = deck_path(args.deck)
-    scene = build_deck(spec, os.path.basename(path))
     out = args.out or os.path.splitext(os.path.basename(path))[0] + ".h5"
+    _check_sidecars(out, path)
+    scene = build_deck(spec, os.path.basename(path))
     return _simulate_and_report(scene, spec.run, out, args, t0)
+
+
+def _check_sidecars(out: str, deck: str | None = None) -> None:
+    """``--out`` and the files written beside it (.xdmf, .xdmf.h5, .png) may not name the deck."""
+    stem = os.path.splitext(out)[0]
+    written = [out, stem + ".xdmf", stem + ".xdmf.h5", stem + ".png"]
+    if deck is not None and any(os.path.abspath(w) == os.path.abspath(deck) for w in written):
+        raise ValueError(f"--out {out} would overwrite the deck {deck} (the run writes {', '.join(written)})")
 
 
 def _simulate_and_report(scene, run, out, args, t0) -> int:
@@ -190,11 +223,13 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
     print(f"pdjax {scene.meta['scene']}: {scene.n_nodes} nodes, {scene.meta['n_bonds']} bonds, "
           f"c = {float(scene.material.c):.6g}, beta = {float(scene.material.beta):.6g} "
           f"(built in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    distributed = getattr(args, "distributed", False)
     result = pdjax.simulate(scene, t_end=run.t_end, dt=run.dt, save_every=run.save_every, out=out,
                             snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields,
-                            devices=_mesh_devices(args))
-    if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.run)
-        from pdjax.parallel.run import part_path
+                            devices=_mesh_devices(args), overwrite=args.overwrite, resume=args.resume,
+                            checkpoint_every=0 if distributed else args.checkpoint_every)
+    if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.parts)
+        from pdjax.parallel.parts import part_path
         import jax
         print(f"process {jax.process_index()} done in {time.perf_counter() - t0:.1f} s: wrote "
               f"{part_path(out, jax.process_index())}")
@@ -210,11 +245,20 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
         plot_run(result, png)
     s = result.series
     where = (f"crack tip {s['crack_tip'][-1] * 1e3:.2f} mm" if "crack_tip" in s
-             else f"longest crack {s['crack_length'][-1] * 1e3:.2f} mm, {np.sum(~np.isnan(s['crack_tips'][-1, :, 0]))} tips")
+             else f"longest crack {s['crack_length'][-1] * 1e3:.2f} mm, {_tip_count(scene, s['crack_tips'][-1])} tips")
     print(f"done in {time.perf_counter() - t0:.1f} s: {int(s['step'][-1])} steps, {where} at "
           f"t = {s['t'][-1] * 1e6:.1f} us; wrote {out}, {os.path.splitext(out)[0]}.xdmf"
           + ("" if args.no_plot else f" and {png}"))
     return 0
+
+
+def _tip_count(scene, tips) -> int:
+    """Crack tips of the whole body: in a mirrored run a tip off the mirror line has an image."""
+    tips = np.asarray(tips)[~np.isnan(np.asarray(tips)[:, 0])]
+    if not scene.meta.get("symmetric"):
+        return len(tips)
+    off_line = np.abs(tips[:, 1] - scene.meta["mirror_y"]) > scene.meta["horizon"]
+    return int(len(tips) + np.sum(off_line))
 
 
 def run_sen(args) -> int:
@@ -222,7 +266,7 @@ def run_sen(args) -> int:
     from pdjax.scenes.spec import Run
 
     _x64(args.precision)
-    dt = args.dt if args.dt == "auto" else float(args.dt)
+    dt = args.dt
     t0 = time.perf_counter()
     scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
                       c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
@@ -290,10 +334,29 @@ def main(argv=None) -> int:
             return run_study_cli(args)
         if args.command == "calibrate":
             return run_calibrate(args)
+    except KeyboardInterrupt:
+        print("pdjax: interrupted; the results file keeps every saved frame and its status says "
+              "'stopped: interrupted' (run the same command with --resume to continue)", file=sys.stderr)
+        return 130
     except ValueError as err:
-        print(f"pdjax: error: {err}", file=sys.stderr)
+        print(f"pdjax: error: {_one_line(err)}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print("pdjax: error: out of memory (a coarser horizon, a smaller m, or fewer saved fields)", file=sys.stderr)
+        return 3
+    except Exception as err:  # noqa: BLE001 - a command line ends in one line, the type named
+        from pdjax import SimulationError
+        kind = "the run stopped" if isinstance(err, SimulationError) else type(err).__name__
+        print(f"pdjax: error: {kind}: {_one_line(err)}", file=sys.stderr)
+        if os.environ.get("PDJAX_TRACEBACK"):
+            raise
+        return 1
     return 1
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return text or type(err).__name__
 
 
 if __name__ == "__main__":

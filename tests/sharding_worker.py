@@ -21,4 +21,4 @@ from sharding_checks import RUN, SCENE  # noqa: E402
 
 assert jax.process_count() == 2 and len(jax.devices()) == 4 and len(jax.local_devices()) == 2
 pdjax.simulate(pdjax.sen(symmetric=True, **SCENE), devices="all", out=out, **RUN)
-print(f"process {pid} wrote {parallel.run.part_path(out, pid)}")
+print(f"process {pid} wrote {parallel.part_path(out, pid)}")

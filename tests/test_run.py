@@ -7,6 +7,7 @@ import pytest
 import pdjax
 from conftest import small_sen
 from pdjax.cli import main
+from pdjax.dynamics.execution import LocalExecution
 from pdjax.dynamics.stepper import initial_state
 
 ATTRS = ("horizon", "m", "h", "dt", "t_end", "rho", "E", "Gc", "c", "beta", "influence", "failure",
@@ -55,9 +56,12 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     (dict(dt=0.0), "dt"), (dict(dt=-1e-8), "dt"), (dict(dt=1e-5), "stability limit"),
     (dict(t_end=0.0), "t_end"), (dict(t_end=float("inf")), "t_end"),
     (dict(save_every=-1.0), "save_every"), (dict(out="/nonexistent-folder/x.h5"), "cannot write"),
+    (dict(save_every=2e-6), "save_every = 2e-06 s is longer than t_end"), (dict(dt="fast"), "dt must be"),
+    (dict(fields=[]), "fields .* is empty"), (dict(fields=("u", "u")), "twice"),
+    (dict(snapshot_every=True), "snapshot_every"),
 ])
 def test_bad_run_input_raises_before_compiling(scene, kwargs, match):
-    args = dict(t_end=1e-6, dt=0.05e-6, progress=False)
+    args = dict(t_end=1e-6, dt=0.05e-6, save_every=0.5e-6, progress=False)
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         pdjax.simulate(scene, **args)
@@ -86,30 +90,33 @@ def test_dt_auto_is_below_the_limit_and_divides_the_save_interval(scene):
     np.testing.assert_allclose(res.series["t"], [0, 10e-6, 20e-6], rtol=1e-12, atol=1e-18)
 
 
-def _interrupt_after_three_frames(scene, out, kw, monkeypatch):
-    """Run into ``out`` and stop it (KeyboardInterrupt) in its fourth block."""
-    import sys
-    sim = sys.modules["pdjax.dynamics.simulate"]
-    real, calls = sim._advance, []
+class _Interrupted(LocalExecution):
+    """One device, interrupted (KeyboardInterrupt) in the ``stop_at``-th block; ``stop_at=0``
+    refuses to advance at all (a finished run must not step)."""
 
-    def flaky(*args):
-        calls.append(1)
-        if len(calls) == 4:
+    def __init__(self, scene, stop_at):
+        super().__init__(scene)
+        self.stop_at, self.calls = stop_at, 0
+
+    def advance(self, *args):
+        self.calls += 1
+        if self.calls == self.stop_at or self.stop_at == 0:
             raise KeyboardInterrupt("session ended")
-        return real(*args)
+        return super().advance(*args)
 
-    monkeypatch.setattr(sim, "_advance", flaky)
+
+def _interrupt_after_three_frames(scene, out, kw):
+    """Run into ``out`` and stop it (KeyboardInterrupt) in its fourth block."""
     with pytest.raises(KeyboardInterrupt):
-        pdjax.simulate(scene, out=out, **kw)
-    monkeypatch.setattr(sim, "_advance", real)
-    return sim
+        pdjax.simulate(scene, out=out, execution=_Interrupted(scene, 4), **kw)
 
 
 def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
     kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
     whole = pdjax.simulate(scene, **kw)
     out = str(tmp_path / "resume.h5")
-    sim = _interrupt_after_three_frames(scene, out, kw, monkeypatch)
+    _interrupt_after_three_frames(scene, out, kw)
+    assert pdjax.read_results(out).attrs["status"] == "stopped: interrupted"
     assert pdjax.read_results(out).series["t"].shape == (4,)  # t = 0 and three frames
     resumed = pdjax.simulate(scene, out=out, resume=True, **kw)
     for k in ("t", "crack_tip", "strain_energy", "external_work"):
@@ -119,8 +126,7 @@ def test_interrupted_run_resumes_from_checkpoint(tmp_path, scene, monkeypatch):
     assert back.attrs["status"] == "complete"
     np.testing.assert_array_equal(back.snapshots["u"], whole.snapshots["u"])
     # a finished run is not recomputed
-    monkeypatch.setattr(sim, "_advance", None)
-    again = pdjax.simulate(scene, out=out, resume=True, **kw)
+    again = pdjax.simulate(scene, out=out, resume=True, execution=_Interrupted(scene, 0), **kw)
     np.testing.assert_array_equal(again.series["t"], whole.series["t"])
     with pytest.raises(ValueError, match="other settings"):
         pdjax.simulate(scene, out=out, resume=True, **{**kw, "dt": 0.04e-6})
@@ -133,7 +139,7 @@ def test_checkpoint_with_a_boolean_alive_resumes(tmp_path, scene, monkeypatch):
     kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False, checkpoint_every=1)
     whole = pdjax.simulate(scene, **kw)
     out = str(tmp_path / "old.h5")
-    _interrupt_after_three_frames(scene, out, kw, monkeypatch)
+    _interrupt_after_three_frames(scene, out, kw)
     with h5py.File(out, "a") as f:
         words = f["checkpoint/alive"][...]
         assert words.dtype == np.uint32

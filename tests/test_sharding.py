@@ -21,7 +21,7 @@ import pytest
 import pdjax
 from conftest import small_sen
 from pdjax import parallel
-from pdjax.parallel.run import read_parts
+from pdjax.parallel.parts import read_parts
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TOL_FORCE, TOL_RUN = 1e-12, 1e-10
@@ -111,7 +111,7 @@ def test_two_processes_each_with_two_devices(measured):
     m, tmp = measured
     out = str(tmp / "multi.h5")
     assert all(rc == 0 for rc, _ in m["workers"]), "\n".join(log[-3000:] for _, log in m["workers"])
-    parts = [pdjax.read_results(parallel.run.part_path(out, k)) for k in range(2)]
+    parts = [pdjax.read_results(parallel.part_path(out, k)) for k in range(2)]
     assert parts[0].attrs["node_stop"] == parts[1].attrs["node_start"]  # one writer per process, disjoint nodes
     joined, whole = read_parts(out), pdjax.read_results(str(tmp / "whole.h5"))
     np.testing.assert_array_equal(joined.positions, whole.positions)

@@ -47,7 +47,7 @@ def test_blow_up_stops_the_run_with_a_message():
     """A dt past the limit (forced past the input check) ends in SimulationError, not NaN output."""
     import sys
     scene, _ = noisy_plate()
-    sim = sys.modules["pdjax.dynamics.simulate"]
+    sim = sys.modules["pdjax.driver"]
     limit = pdjax.critical_time_step(scene.model, "power", iterations=2000)
     original = sim.resolve_time_step
     sim.resolve_time_step = lambda scene, dt, *args, **kw: dt

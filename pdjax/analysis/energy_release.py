@@ -41,7 +41,8 @@ import warnings
 import numpy as np
 
 from ..model import lefm
-from .hypotheses import SPEED_WINDOW, _open_h5, crack_speed, effective_young, initiation_time
+from ..io.hdf5 import open_results
+from .hypotheses import SPEED_WINDOW, crack_speed, effective_young, initiation_time
 
 #: Box sides in horizons (squares centred on the tip).
 BOX_SIDES = (2.0, 3.0, 4.0)
@@ -61,12 +62,11 @@ SERIES_KEYS = ("energy_release_rate", "energy_release_rate_boxes", "energy_relea
 def scene_of(attrs: dict):
     """The ``Scene`` a results file was run with (rebuilt from its ``spec`` attribute)."""
     from ..scenes.builder import build
-    from ..scenes.deck import _dataclass
-    from ..scenes.spec import SceneSpec
+    from ..scenes.deck import spec_from_tree
 
     if "spec" not in attrs:
         raise ValueError("the results file holds no scene spec (written by an older pdjax?)")
-    return build(_dataclass(SceneSpec, json.loads(attrs["spec"]), "spec"))
+    return build(spec_from_tree(json.loads(attrs["spec"]), "spec"))
 
 
 def opening_profile(positions, u, h: float, symmetric: bool, y_line: float = 0.0):
@@ -167,7 +167,7 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=No
         if log is not None:
             log(f"t = {t[i] * 1e6:.0f} us: G_box = {out['energy_release_rate_boxes'][i]} J/m^2")
 
-    f, _ = _open_h5(run.path)
+    f = open_results(run.path)
     with f:
         snaps = f["snapshots"]
         if "u" not in snaps or "v" not in snaps:
@@ -285,7 +285,7 @@ def add_release_rates(path, log=None, scene=None) -> dict | None:
     """Measure and store the release-rate series of a SEN results file that has ``u`` and
     ``v`` snapshots and none yet; returns them (None for a file without a crack line or
     without those snapshots).  ``scene``: the run's scene, if at hand."""
-    f, _ = _open_h5(path)
+    f = open_results(path)
     with f:
         if "energy_release_rate" in f["series"]:
             return None

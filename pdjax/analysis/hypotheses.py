@@ -91,6 +91,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io.hdf5 import open_results
 from ..model.lefm import wave_speeds
 
 #: Times of the paper's figures, s.
@@ -104,15 +105,6 @@ TIME_TOLERANCE = 0.5e-6
 
 
 # --------------------------------------------------------------------------- reading
-
-def _open_h5(path):
-    """Open read-only; a file that another process is writing is opened without locking."""
-    import h5py
-    try:
-        return h5py.File(path, "r"), False
-    except OSError:
-        return h5py.File(path, "r", locking=False), True
-
 
 class Run:
     """One results file (or an in-memory ``io.Result``), snapshots read on demand.
@@ -140,7 +132,8 @@ class Run:
             self.snapshot_t = np.asarray(snaps.get("t", []), float)[:n]
         else:
             self.path, self._result = os.fspath(source), None
-            f, self.unlocked = _open_h5(self.path)
+            f = open_results(self.path)
+            self.unlocked = f.swmr_mode
             with f:
                 self.attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
                 self.positions = f["mesh/positions"][...]
@@ -207,7 +200,7 @@ class Run:
                 s = self._result.snapshots
                 d = {"u": np.asarray(s["u"][k], float), "softening": np.asarray(s["softening"][k], bool)}
             else:
-                f, _ = _open_h5(self.path)
+                f = open_results(self.path)
                 with f:
                     d = {"u": f["snapshots/u"][k], "softening": f["snapshots/softening"][k].astype(bool)}
             d["t"] = float(self.snapshot_t[k])
@@ -534,12 +527,12 @@ def _key(t: float) -> str:
     return f"{t * 1e6:g}us"
 
 
-def _clean(x):
+def json_safe(x):
     """JSON-safe: numpy scalars to floats, NaN to None."""
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {k: json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, (np.floating, float)):
         return None if not math.isfinite(float(x)) else float(x)
     if isinstance(x, (np.integer,)):
@@ -690,7 +683,7 @@ def summarize(files, times=TIMES, window: float = SPEED_WINDOW, advance: float =
             ok = da is not None and db is not None and da > 0 and db > 0
             rate[_key(t)] = math.log(da / db) / math.log(p["eps_fine"] / q["eps_fine"]) if ok else None
         summary["convergence"]["rates"].append(rate)
-    return _clean(summary)
+    return json_safe(summary)
 
 
 # --------------------------------------------------------------------------- table

@@ -24,7 +24,8 @@ import math
 
 import numpy as np
 
-from .hypotheses import _open_h5, open_run
+from ..io.hdf5 import open_results
+from .hypotheses import open_run
 
 
 def _bond_arrays(scene, u):
@@ -59,7 +60,7 @@ def strain_conditions(path, t: float) -> dict:
     k = run.snapshot_index(t)
     if k is None:
         return {"t": t, "t_used": None}
-    f, _ = _open_h5(run.path)
+    f = open_results(run.path)
     with f:
         g = f["snapshots"]
         u = g["u"][k]

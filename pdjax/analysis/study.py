@@ -40,7 +40,7 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
     """
     import pdjax
     from .energy_release import add_release_rates, kinetic_relation
-    from .hypotheses import _clean, summarize
+    from .hypotheses import json_safe, summarize
 
     os.makedirs(out_dir, exist_ok=True)
     files, walls = [], {}
@@ -57,7 +57,7 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
             log(f"eps = {eps * 1e3:g} mm: energy release rate measured ({time.perf_counter() - t0 - walls[f'{eps:g}']:.0f} s)")
         files.append(path)
     summary = summarize(files)
-    summary["kinetic_relation"] = _clean([kinetic_relation(f) for f in files])
+    summary["kinetic_relation"] = json_safe([kinetic_relation(f) for f in files])
     summary["wall_s_this_call"] = walls
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump(summary, f, indent=1)

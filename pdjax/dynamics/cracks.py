@@ -274,3 +274,42 @@ def crack_speed(times, lengths) -> np.ndarray:
         v[0] = (length[1] - length[0]) / (t[1] - t[0])
         v[-1] = (length[-1] - length[-2]) / (t[-1] - t[-2])
     return v
+
+
+class CrackTracker:
+    """Host-side crack tips of a scene's frames: the extreme points of the softening zone's
+    connected components (``cracks.crack_tips``), rooted at the pre-crack tips, each with an
+    id that follows it from frame to frame (``cracks.track_tips``, jumps of at most 10
+    horizons per frame): the tips with one id over time are one crack's path."""
+
+    def __init__(self, scene):
+        meta = scene.meta
+        self.h, self.horizon = meta["h"], meta["horizon"]
+        origin = np.asarray(meta.get("origin", (0.0, 0.0)))
+        self.positions = np.asarray(scene.positions)
+        self.index = np.rint((self.positions - origin) / self.h - 0.5).astype(np.int64)
+        self.seeds = tuple(tuple(s) for s in meta.get("seeds", ()))
+        if meta.get("symmetric"):  # a seed on the mirror line roots the upper half's crack
+            self.seeds = tuple((x, max(y, meta["mirror_y"] + 0.5 * self.h)) for x, y in self.seeds)
+        self.previous, self.ids, self.next_id = np.zeros((0, 2)), np.zeros(0, np.int64), 0
+
+    def resume(self, tips, ids) -> None:
+        """Continue the ids of saved frames ``tips (F, K, 2)``, ``ids (F, K)`` (NaN / -1 padded)."""
+        ids = np.asarray(ids)
+        if ids.size:
+            keep = ids[-1] >= 0
+            self.previous, self.ids = np.asarray(tips)[-1][keep], ids[-1][keep]
+            self.next_id = int(ids.max()) + 1
+
+    def __call__(self, softening):
+        """``(tips (K, 2), ids (K,), length of the longest crack)`` for a node mask, m."""
+        found = None
+        if softening.any():
+            found = crack_tips(self.index, self.positions, softening, self.h, self.horizon, self.seeds)
+        if found is None or not len(found):
+            self.previous, self.ids = np.zeros((0, 2)), np.zeros(0, np.int64)
+            return self.previous, self.ids, 0.0
+        ids = track_tips(self.previous, found.tips, 10 * self.horizon, self.ids, self.next_id)
+        self.previous, self.ids = found.tips, ids
+        self.next_id = max(self.next_id, int(ids.max()) + 1)
+        return found.tips, ids, float(found.lengths.max())

@@ -96,7 +96,7 @@ def initial_state(model, u0=None, v0=None, material=None, compensated: bool | No
     if compensated is None:
         compensated = jnp.dtype(dtype) == jnp.float32
     u_lo = jnp.zeros_like(u) if compensated else None
-    return _initial_state(model, u, v, alive, material or model.material, u_lo)
+    return state_from(model, u, v, alive, material or model.material, u_lo)
 
 
 #: The intact bonds in the carried form, one compiled program (packing is ~70 small operations).
@@ -104,7 +104,9 @@ _initial_alive = eqx.filter_jit(lambda model: model.initial_alive())
 
 
 @eqx.filter_jit
-def _initial_state(model, u, v, alive, material, u_lo):
+def state_from(model, u, v, alive, material, u_lo):
+    """The ``State`` at ``t = 0`` of displacement ``u`` and velocity ``v`` (state layout), the
+    prescribed motions imposed and the acceleration from the forces."""
     t = jnp.zeros((), u.dtype)
     u = model.loading.impose_displacement(u, t)
     v = model.loading.impose_velocity(v, t)

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.simulate import capped_t_end, resolve_time_step
+from ..dynamics.timeline import capped_t_end, resolve_time_step
 from ..dynamics.stepper import initial_state, rollout
 
 #: Constants ``observe`` differentiates with respect to (and load values by load name).

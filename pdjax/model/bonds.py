@@ -102,10 +102,12 @@ def grid_bond_table(grid: Grid, horizon: float, influence: str, notches: tuple[N
     ``p + offsets[k]``; it is valid when both nodes exist and no notch cuts the segment."""
     m = horizon / grid.h
     offsets = stencil_offsets(m, half=False)
-    return offsets, _valid_bonds(grid, offsets, notches)
+    return offsets, valid_bonds(grid, offsets, notches)
 
 
-def _valid_bonds(grid: Grid, offsets: np.ndarray, notches) -> np.ndarray:
+def valid_bonds(grid: Grid, offsets: np.ndarray, notches) -> np.ndarray:
+    """``(B, nx, ny)``: whether the bond from each grid node along each offset exists (both
+    ends active nodes, not crossing a notch)."""
     nx, ny = grid.nx, grid.ny
     pts = grid.points
     valid = np.zeros((len(offsets), nx, ny), bool)

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .bonds import _valid_bonds, bond_weight
+from .bonds import valid_bonds, bond_weight
 from .geometry import Grid, Notch, stencil_offsets
 
 
@@ -218,7 +218,7 @@ def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Not
     an even number of rows; the layout then covers the upper half (see the module docstring)."""
     m = horizon / grid.h
     offsets = stencil_offsets(m, half=True)
-    valid = _valid_bonds(grid, offsets, notches)
+    valid = valid_bonds(grid, offsets, notches)
     ys = grid.ys - line_y
     act = grid.active
     G, start = 0, 0

@@ -3,6 +3,7 @@ GPUs, or several processes (``jax.distributed``).  See docs/sharding.md."""
 
 from .devices import initialize, resolve, use_cpu_devices
 from .domain import ShardModel, ShardPlan
+from .parts import part_path, read_parts
 from .stepping import advance, first_frame, force, frame, initial_state, rollout
 
 __all__ = ["ShardModel", "ShardPlan", "advance", "first_frame", "force", "frame", "initial_state",

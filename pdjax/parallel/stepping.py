@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from ..dynamics import diagnostics
-from ..dynamics.stepper import State, _initial_state, rollout as _rollout
+from ..dynamics.stepper import State, state_from, rollout as _rollout
 from ..model.energy import energy_from_strain, softened_bonds
 from .domain import AXIS, NODES, REPLICATED, STATE, ShardPlan
 
@@ -134,7 +134,7 @@ def first_frame(plan: ShardPlan, state: State, dt, fields=diagnostics.SNAPSHOT_F
 def _init(plan, model, state, material):
     def local(model, state, material):
         s = _local(state)
-        return _global(_initial_state(model, s.u, s.v, s.alive, material, s.u_lo))
+        return _global(state_from(model, s.u, s.v, s.alive, material, s.u_lo))
     return _sharded(plan, local, model, state, plan.state_specs(state), material)
 
 

@@ -88,6 +88,11 @@ def _convert(tp, value, key: str):
     raise DeckError(f"{key}: expected {_type_name(tp)}, got {value!r}")
 
 
+def spec_from_tree(tree: dict, key: str = "") -> SceneSpec:
+    """The ``SceneSpec`` of a parsed deck or of a results file's ``spec`` attribute (JSON)."""
+    return _dataclass(SceneSpec, tree, key)
+
+
 def _dataclass(cls, data, key: str):
     where = f"[{key}]" if key else "the deck's top level"
     if not isinstance(data, dict):
@@ -186,7 +191,7 @@ def load_deck(deck: str, overrides=()):
 
 def run_deck(deck: str, overrides=(), out=None, progress: bool = True, **kwargs):
     """Build and run a deck with its ``[run]`` settings; returns the ``Result``."""
-    from ..dynamics.simulate import simulate
+    from ..driver import simulate
 
     spec = read_deck(deck, overrides)
     scene = build_deck(spec, os.path.basename(deck_path(deck)))

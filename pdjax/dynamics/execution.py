@@ -1,0 +1,125 @@
+"""Where a run's state lives and how it advances: the execution contract of the driver.
+
+The run driver (``pdjax.driver.simulate``) sets a run up, steps it, saves, checkpoints,
+resumes and closes it, the same way whatever executes the steps.  An ``Execution`` is the
+part that differs: one device (``LocalExecution``, here) or a device mesh
+(``pdjax.parallel.execution.ShardExecution``).  A new execution (several GPUs of another
+kind, a 3-D state) implements this class; the driver does not change.
+
+Contract: an execution state is opaque to the driver.  ``start`` makes one from a global
+``State`` (or rest), ``advance`` runs ``n`` steps and returns the frame of the new state as
+``(series, nodes)``, ``value`` and ``node_field`` bring one series value or node field to
+the host, ``gather`` returns the global ``State`` (checkpoints, ``Result.state``).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import diagnostics
+from .stepper import State, initial_state, rollout, step
+
+
+class Execution(abc.ABC):
+    """How a run's steps are executed (see the module docstring).
+
+    Attributes:
+        positions, volumes: the nodes this process writes, ``(N, d)`` m and ``(N,)``.
+        attrs: attributes the results file adds (devices, parts).
+        tracks_cracks: whether the whole softening zone is on this host (the crack tracker
+            needs it).
+        resumable: whether checkpoints and resume are available.
+    """
+
+    positions: np.ndarray
+    volumes: np.ndarray
+    attrs: dict
+    tracks_cracks: bool = True
+    resumable: bool = True
+
+    def path(self, out: str) -> str:
+        """The results file this process writes for ``out``."""
+        return out
+
+    @abc.abstractmethod
+    def start(self, state: State | None):
+        """The execution state of a global ``State`` (None: rest, or the scene's initial velocity)."""
+
+    @abc.abstractmethod
+    def first_frame(self, xs, dt, fields: tuple):
+        """The frame of ``xs`` itself, snapshot fields included: ``(series, nodes)``."""
+
+    @abc.abstractmethod
+    def advance(self, xs, dt, n_steps: int, snapshot: bool, fields: tuple):
+        """``n_steps`` steps, then the frame: ``(xs, series, nodes)``."""
+
+    @abc.abstractmethod
+    def gather(self, xs) -> State:
+        """The global ``State`` of ``xs``."""
+
+    def value(self, series, name: str):
+        """One series value on the host (a Python scalar)."""
+        return np.asarray(series[name]).item()
+
+    def node_field(self, nodes, name: str) -> np.ndarray:
+        """One node field of this process's nodes on the host."""
+        return np.asarray(nodes[name])
+
+    def locate_nonfinite(self, start, dt, n_steps: int, dt_s: float) -> str:
+        """Where, in the block of ``n_steps`` from ``start``, the state became NaN/Inf."""
+        step0 = int(self.value({"step": self.gather(start).step}, "step"))
+        return (f"between steps {step0} and {step0 + n_steps} (t = {step0 * dt_s * 1e6:.4f} to "
+                f"{(step0 + n_steps) * dt_s * 1e6:.4f} us)")
+
+
+class LocalExecution(Execution):
+    """One device, unsharded: the scene's ``Model`` as it is."""
+
+    def __init__(self, scene):
+        self.model = scene.model
+        self.positions, self.volumes = scene.positions, scene.volumes
+        self.attrs = {}
+
+    def start(self, state):
+        return initial_state(self.model) if state is None else state
+
+    def first_frame(self, xs, dt, fields):
+        frame = _first_frame(self.model, xs, dt, True, tuple(fields))
+        return frame, frame
+
+    def advance(self, xs, dt, n_steps, snapshot, fields):
+        xs, frame = _advance(self.model, xs, dt, n_steps, snapshot, tuple(fields))
+        return xs, frame, frame
+
+    def gather(self, xs):
+        return xs
+
+    def locate_nonfinite(self, start, dt, n_steps, dt_s):
+        """Replays the block step by step to name the first non-finite step."""
+        flags = np.asarray(_finite_steps(self.model, start, dt, n_steps))
+        bad = int(start.step) + int(np.argmin(flags)) + 1
+        return f"at step {bad} (t = {bad * dt_s * 1e6:.4f} us)"
+
+
+@eqx.filter_jit
+def _advance(model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
+    frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, snapshot, fields)
+    state, frames = rollout(model, state, dt, n_steps, 1, frame)
+    return state, jax.tree_util.tree_map(lambda x: x[0], frames)
+
+
+#: The frame of the initial state, one compiled program (not one per operation).
+_first_frame = eqx.filter_jit(diagnostics.frame)
+
+
+@eqx.filter_jit
+def _finite_steps(model, state, dt, n_steps: int):
+    def body(s, _):
+        s = step(model, s, dt)
+        return s, jnp.all(jnp.isfinite(s.u)) & jnp.all(jnp.isfinite(s.v))
+    return jax.lax.scan(body, state, None, length=n_steps)[1]
