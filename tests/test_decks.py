@@ -83,20 +83,23 @@ def test_pdjax_run_writes_results_xdmf_and_plot(tmp_path, capsys):
     assert (tmp_path / "small.xdmf").exists() and (tmp_path / "small.png").exists()
 
 
-def test_xdmf_of_a_run_opens_in_meshio(tmp_path):
-    meshio = pytest.importorskip("meshio")
+def test_xdmf_of_a_run_shows_every_node_as_a_cell(tmp_path):
+    """The XDMF's structured grid (io/xdmf.py) holds each node's values in its cell."""
+    import xml.etree.ElementTree as ET
     deck = tmp_path / "small.toml"
     deck.write_text(SMALL)
     res = pdjax.run_deck(str(deck), out=str(tmp_path / "r.h5"), progress=False)
-    reader = meshio.xdmf.TimeSeriesReader(str(tmp_path / "r.xdmf"))
-    points, _ = reader.read_points_cells()
-    np.testing.assert_allclose(points[:, :2], res.positions)
-    assert reader.num_steps == len(res.snapshots["t"])
-    for k in range(reader.num_steps):
-        t, data, _ = reader.read_data(k)
-        assert t == pytest.approx(res.snapshots["t"][k])
-        np.testing.assert_allclose(data["u"], res.snapshots["u"][k])
-        np.testing.assert_allclose(data["damage"], res.snapshots["damage"][k])
+    grids = ET.parse(tmp_path / "r.xdmf").getroot().find("Domain/Grid").findall("Grid")
+    assert len(grids) == len(res.snapshots["t"])
+    with h5py.File(tmp_path / "r.xdmf.h5", "r") as g:  # the deck is mirrored: both halves shown
+        node, stored = g["node"][()], g["node"][()] >= 0
+        stored[g["mirrored"][()] == 1] = False
+        assert sorted(node[stored]) == list(range(len(res.positions)))
+        assert (node >= 0).sum() == 2 * len(res.positions)
+        for k, grid in enumerate(grids):
+            assert float(grid.find("Time").get("Value")) == pytest.approx(res.snapshots["t"][k])
+            for name in ("u", "damage"):
+                np.testing.assert_array_equal(g[f"snapshots/{name}/{k}"][()][stored], res.snapshots[name][k][node[stored]])
 
 
 def test_results_can_be_read_while_the_run_writes(tmp_path):

@@ -76,3 +76,17 @@ def test_h5dump_reads_the_xdmf_companion_exactly(run, tmp_path):
         with h5py.File(path, "r") as f:  # h5py (HDF5 2.0) resolves the same item
             value = f[name][()]
         _compare(path, name, value, tmp_path)
+
+
+def test_the_companion_shows_the_whole_mirrored_body(run):
+    """Each stored node is one cell of the grid, and its mirror image another (u2, v2 negated)."""
+    with h5py.File(run, "r") as f, h5py.File(run.with_suffix(".xdmf.h5"), "r") as g:
+        n = len(f["mesh/positions"])
+        node, mirrored = g["node"][()], g["mirrored"][()] == 1
+        stored = (node >= 0) & ~mirrored
+        assert stored.sum() == mirrored.sum() == n and sorted(node[stored]) == list(range(n))
+        for k in range(len(f["snapshots/t"])):
+            for name, odd in (("u", [1.0, -1.0]), ("v", [1.0, -1.0]), ("damage", 1.0), ("failed", 1)):
+                nodes, cells = f["snapshots"][name][k], g[f"snapshots/{name}/{k}"][()]
+                np.testing.assert_array_equal(cells[stored], nodes[node[stored]], err_msg=name)
+                np.testing.assert_array_equal(cells[mirrored], nodes[node[mirrored]] * odd, err_msg=name)

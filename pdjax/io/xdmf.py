@@ -1,40 +1,46 @@
-"""XDMF 3 description of a results file, for ParaView (Xdmf3 reader) and meshio.
+"""XDMF 3 description of a results file, for ParaView (the Xdmf3 readers).
 
-``write_xdmf("run.h5")`` writes ``run.xdmf`` and a small companion ``run.xdmf.h5`` next to
-it. The XDMF is a temporal collection with one ``Uniform`` grid per snapshot: a
-``Polyvertex`` topology over the N nodes, an ``XY`` geometry that points at
-``run.h5:/mesh/positions`` (m), a ``Time`` (s, from ``/snapshots/t``; the snapshot index
-where ``t`` is absent) and one node-centred ``Attribute`` per snapshot field of shape
-``(S, N)`` or ``(S, N, c)`` (u in m, v in m/s, damage, softening, failed, ...). Files are
-referenced by names relative to the XDMF, so the three files can be moved together.
+``write_xdmf("run.h5")`` writes ``run.xdmf`` and its companion ``run.xdmf.h5`` next to it.
+A ParaView user opens ``run.xdmf`` (File > Open, "Xdmf3 Reader S" or "T") and sees the
+whole body as a grid of square cells, one per node, at every snapshot time.
 
-Why a companion file: meshio's ``TimeSeriesReader`` (meshio 5.3) resolves a ``DataItem``
-only as XML or binary text or as one whole HDF5 dataset (``file.h5:/path`` read with
-``[()]``); it supports no ``HyperSlab`` or other slicing item, so a HyperSlab selecting
-snapshot k of ``/snapshots/u`` would be read by ParaView but not by meshio. Instead each
-``(field, k)`` pair is an HDF5 *virtual dataset* ``/snapshots/<field>/<k>`` in the companion,
-mapped onto ``run.h5:/snapshots/<field>[k]``. It holds no copy of the data (about 500
-bytes per mapping), both readers see a plain per-snapshot dataset, and HDF5 (>= 1.10, as
-in ParaView and h5py) resolves the relative source name from the companion's folder. The
-companion also holds the connectivity ``/topology`` (N, 1), the node indices 0..N-1.
+The mesh: the nodes sit at the cell centres of a uniform grid of spacing ``h`` (the file's
+attribute), so each node is one cell of a ``3DCoRectMesh`` (``ORIGIN_DXDYDZ`` geometry: the
+grid's corner and spacing, no coordinate array).  A 2-D run is one layer of cells in the
+z = 0 plane (point dimensions ``1, ny + 1, nx + 1``; ParaView's Xdmf3 readers put a
+``2DCoRectMesh`` in the y-z plane, hence the 3-D form); a 3-D position array gives
+``nz, ny, nx`` cells.  The grid is the bounding box of the nodes: cells without a node
+(holes, the nodes a notch removed, corners outside the body) are hidden through the cell
+array ``vtkGhostType`` (32 = HIDDENCELL, which ParaView honours: they are neither drawn nor
+picked) and hold NaN in float fields, 0 in the others.
 
-Types: bool fields (stored by h5py as an HDF5 enum) are exposed as ``UInt`` precision 1
-(0/1); the virtual dataset's uint8 type makes HDF5 convert when reading, so meshio gets
-uint8 arrays and ParaView ``unsigned char``. Other fields keep their type. Vectors are
-referenced as stored, with no padding: ``(S, N, 2)`` and ``(S, N, 3)`` fields are
-``AttributeType="Vector"`` with dimensions ``N 2`` / ``N 3``, other widths ``Matrix``.
-XDMF's Vector means 3 components: ParaView's legacy XDMF reader pads a 2-component one
-with z = 0 (a usable vector for Warp By Vector), the Xdmf3 reader keeps it as a
-2-component array (X, Y, Magnitude; to warp, use a Calculator ``u_X*iHat + u_Y*jHat``),
-meshio returns the (N, 2) array. (``Matrix`` would break the legacy reader, ``None`` it
-rejects.) Float virtual datasets have NaN as fill value: HDF5 returns the fill value for
-a source it cannot open, so an unreadable ``run.h5`` shows NaN rather than zeros (the
-geometry, read from ``run.h5`` itself, fails loudly first).
+A mirrored run (attributes ``symmetric``, ``mirror_y``: only the half x2 > mirror_y is
+stored) is shown whole: the other half is the reflection about x2 = mirror_y, scalars
+mirrored, vectors with the x2 component negated (u1, v1 even, u2, v2 odd in x2).
+
+Cell arrays (``Center="Cell"``), at each time (s, from ``/snapshots/t``; the snapshot index
+where ``t`` is absent): every snapshot field of shape ``(S, N)`` or ``(S, N, c)`` (u in m,
+v in m/s, damage, softening, failed, ...; bool fields as 0/1 ``unsigned char``; 2- and
+3-component fields as ``Vector``: the Xdmf3 readers keep 2 components, X, Y, Magnitude; to
+warp, a Calculator ``u_X*iHat + u_Y*jHat``), ``node`` (the index in ``/mesh/positions`` of
+the node a cell shows, -1 for none; a mirrored cell shows its source node), ``mirrored``
+(1 on the reflected half; mirrored runs only) and ``vtkGhostType``.
+
+Disk cost: the node arrays of ``run.h5`` are compact (N nodes) and not grid-shaped, so the
+companion holds a grid-shaped copy of every snapshot field (``/snapshots/<field>/<k>``,
+gzip with shuffle): cells x components x itemsize per field and snapshot before
+compression, cells = the bounding box of the whole body (twice the stored nodes for a
+mirrored run).  ``pdjax sen --t-end 3e-4`` (the mirrored SEN at eps = 2.5 mm in float32,
+31 snapshots of 38,400 nodes shown as 76,800 cells) wrote a 22.7 MB companion beside an
+18.4 MB ``sen.h5`` (u and v: 10.9 and 11.2 MB against 8.0 and 8.0 MB in ``sen.h5``).  Files are referenced by names relative to the
+XDMF, so the three files can be moved together; the XDMF and companion are written in
+HDF5 1.10 formats, which ParaView's HDF5 reads.
 
 A run still being written: the number of snapshots S is read when ``write_xdmf`` is called
 (the shortest of the snapshot datasets, so a half-appended frame is left out); call it
-again to describe the snapshots added since. Both files are replaced atomically. While the
-writer holds ``run.h5`` open, readers need ``HDF5_USE_FILE_LOCKING=FALSE``.
+again to describe the snapshots added since.  Both files are replaced atomically (written
+to a temporary file in the same folder, then renamed).  ``run.h5`` is read as
+``io.hdf5.open_results`` does (SWMR while a writer holds it).
 """
 
 from __future__ import annotations
@@ -46,15 +52,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .hdf5 import open_results
+
 _TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
-
-
-def _open(path):
-    """Open read-only; a file that a writer holds locked is opened without locking."""
-    try:
-        return h5py.File(path, "r")
-    except OSError:
-        return h5py.File(path, "r", locking=False)
+#: ``vtkGhostType`` value of a cell with no node: ``vtkDataSetAttributes::HIDDENCELL``.
+HIDDEN = 32
+#: Formats of the companion file: HDF5 1.10 (ParaView's HDF5).
+_LIBVER = ("earliest", "v110")
 
 
 def _replace(path: Path, write) -> None:
@@ -69,43 +73,128 @@ def _replace(path: Path, write) -> None:
 
 
 def _item(parent, ref: str, shape, dtype: np.dtype) -> None:
+    number = "UChar" if dtype == np.uint8 else _TYPES[dtype.kind]  # UChar: ParaView's vtkGhostType type
     ET.SubElement(parent, "DataItem", Dimensions=" ".join(map(str, shape)), Format="HDF",
-                  DataType=_TYPES[dtype.kind], Precision=str(dtype.itemsize)).text = ref
+                  NumberType=number, Precision=str(dtype.itemsize)).text = ref
+
+
+def _inline(parent, values) -> None:
+    ET.SubElement(parent, "DataItem", Dimensions=str(len(values)), Format="XML", NumberType="Float",
+                  Precision="8").text = " ".join(repr(float(v)) for v in values)
+
+
+def _truthy(value) -> bool:
+    return bool(np.asarray(value).item()) if value is not None else False
+
+
+class CellGrid:
+    """The uniform grid whose cell centres are the nodes (and, for a mirrored run, their
+    reflections about x2 = ``mirror_y``).
+
+    Attributes:
+        corner: (dim,) the grid's lower corner, m.
+        h: the spacing, m.
+        shape: cells per axis in array order (``ny, nx`` or ``nz, ny, nx``).
+        node: int64 array of ``shape``, the node a cell shows (-1: none).
+        sign: +1 or -1 per cell: -1 on the reflected half (where an odd component changes sign).
+    """
+
+    def __init__(self, positions, h: float, mirror_y: float | None = None):
+        positions = np.asarray(positions, np.float64)
+        n, dim = positions.shape
+        if dim not in (2, 3):
+            raise ValueError(f"positions of shape {positions.shape}: expected (N, 2) or (N, 3)")
+        if not (np.isfinite(h) and h > 0):
+            raise ValueError(f"grid spacing h = {h!r}: expected a positive number (the file's attribute h)")
+        source = np.arange(n)
+        sign = np.ones(n, np.int8)
+        points = positions
+        if mirror_y is not None:
+            reflected = positions.copy()
+            reflected[:, 1] = 2.0 * mirror_y - reflected[:, 1]
+            points = np.concatenate([positions, reflected])
+            source = np.concatenate([source, source])
+            sign = np.concatenate([sign, -sign])
+        self.h, self.dim = float(h), dim
+        self.corner = points.min(axis=0) - 0.5 * h
+        exact = (points - self.corner) / h - 0.5
+        index = np.rint(exact).astype(np.int64)
+        if n and np.max(np.abs(exact - index)) > 1e-3:
+            raise ValueError(f"the nodes are not at the cell centres of a uniform grid of spacing h = {h:g} m")
+        counts = index.max(axis=0) + 1
+        self.shape = tuple(int(c) for c in counts[::-1])  # array order: the last axis is x1
+        flat = np.ravel_multi_index(tuple(index[:, ::-1].T), self.shape)
+        if len(np.unique(flat)) != len(flat):
+            raise ValueError("two nodes (or a node and a mirrored one) fall in one cell of the grid of spacing h")
+        self.node = np.full(self.shape, -1, np.int64)
+        self.node.flat[flat] = source
+        self.sign = np.ones(self.shape, np.int8)
+        self.sign.flat[flat] = sign
+        self._flat, self._source, self._odd = flat, source, sign < 0
+        self.filled = self.node >= 0
+
+    @property
+    def points_dims(self) -> tuple:
+        """Point dimensions in XDMF order (z, y, x): one z layer for a 2-D grid."""
+        return ((1,) if self.dim == 2 else ()) + tuple(s + 1 for s in self.shape)
+
+    @property
+    def origin_zyx(self) -> list:
+        return ([0.0] if self.dim == 2 else []) + list(self.corner[::-1])
+
+    def cells(self, values, odd_components=(1,)) -> np.ndarray:
+        """The node values ``(N,)`` or ``(N, c)`` on the grid: mirrored cells get their source's
+        value with the components ``odd_components`` negated; empty cells NaN (floats) or 0."""
+        values = np.asarray(values)
+        tail = values.shape[1:]
+        fill = np.nan if values.dtype.kind == "f" else 0
+        out = np.full((int(np.prod(self.shape)),) + tail, fill, values.dtype)
+        picked = values[self._source]
+        if tail and self._odd.any() and values.dtype.kind in "fi":
+            odd = [c for c in odd_components if c < tail[0]]
+            picked[np.ix_(self._odd, odd)] *= -1
+        out[self._flat] = picked
+        return out.reshape(self.shape + tail)
 
 
 def write_xdmf(h5_path, xdmf_path=None) -> str:
-    """Write an XDMF 3 time series of the node fields of a results file.
+    """Write an XDMF 3 time series of the node fields of a results file on its cell grid.
 
     Args:
-        h5_path: the results file (HDF5, layout in ``pdjax.io.hdf5``).
+        h5_path: the results file (HDF5, layout in ``pdjax.io.hdf5``; attribute ``h`` and, for
+            a mirrored run, ``symmetric`` and ``mirror_y``).
         xdmf_path: the XDMF file to write; default ``h5_path`` with suffix ``.xdmf``. Its
-            companion ``<xdmf_path>.h5`` (virtual datasets, see the module docstring) is
-            written next to it.
+            companion ``<xdmf_path>.h5`` (the grid-shaped arrays, see the module docstring)
+            is written next to it.
 
     Returns:
         The path of the XDMF file, as a string.
 
     Raises:
-        ValueError: the file has no snapshot yet, or a relative file name contains ":".
+        ValueError: the file has no snapshot yet or no ``h``, its nodes are not the cell
+            centres of a uniform grid of spacing ``h``, or a relative file name contains ":".
     """
     h5_path = Path(h5_path).resolve()
     xdmf_path = (Path(xdmf_path) if xdmf_path is not None else h5_path.with_suffix(".xdmf")).resolve()
     side_path = xdmf_path.with_name(xdmf_path.name + ".h5")
     if side_path == h5_path:
         raise ValueError(f"the companion file {side_path} would overwrite the results file")
-    rel_h5 = Path(os.path.relpath(h5_path, xdmf_path.parent)).as_posix()
-    if ":" in rel_h5 or ":" in side_path.name:
+    if ":" in side_path.name:
         raise ValueError("XDMF file references cannot contain ':'")
 
-    with _open(h5_path) as f:
-        positions = f["mesh/positions"]
-        (n, dim), pos_dtype = positions.shape, positions.dtype
+    with open_results(h5_path) as f:
+        positions = f["mesh/positions"][()]
+        n = len(positions)
+        if "h" not in f.attrs:
+            raise ValueError(f"{h5_path} has no attribute h (the grid spacing)")
+        mirror = _truthy(f.attrs.get("symmetric")) and np.isfinite(float(f.attrs.get("mirror_y", np.nan)))
+        grid = CellGrid(positions, float(f.attrs["h"]), float(f.attrs["mirror_y"]) if mirror else None)
         snaps = f["snapshots"] if "snapshots" in f else {}
         fields = {}
         for name, ds in snaps.items():
-            if (isinstance(ds, h5py.Dataset) and ds.ndim in (2, 3) and ds.shape[1] == n
-                    and ":" not in name and (ds.dtype == bool or ds.dtype.kind in "iu"
-                                             or ds.dtype.kind == "f" and ds.dtype.itemsize in (4, 8))):
+            if (isinstance(ds, h5py.Dataset) and ds.ndim in (2, 3) and ds.shape[1] == n and ":" not in name
+                    and name not in ("node", "mirrored", "vtkGhostType")
+                    and (ds.dtype == bool or ds.dtype.kind in "iu" or ds.dtype.kind == "f" and ds.dtype.itemsize in (4, 8))):
                 fields[name] = (ds.shape, np.dtype(np.uint8) if ds.dtype == bool else ds.dtype)
         has_t = "t" in snaps and snaps["t"].ndim == 1
         lengths = [shape[0] for shape, _ in fields.values()] + ([len(snaps["t"])] if has_t else [])
@@ -115,32 +204,40 @@ def write_xdmf(h5_path, xdmf_path=None) -> str:
         times = snaps["t"][:n_steps] if has_t else np.arange(n_steps, dtype=float)
 
     def write_companion(tmp):
-        with h5py.File(tmp, "w", libver=("earliest", "v110")) as g:  # HDF5 1.10 readers (ParaView)
-            g.create_dataset("topology", data=np.arange(n, dtype=np.int64)[:, None], compression="gzip",
-                             shuffle=True)
+        pack = dict(compression="gzip", compression_opts=4, shuffle=True)
+        with open_results(h5_path) as f, h5py.File(tmp, "w", libver=_LIBVER) as g:
+            g.create_dataset("vtkGhostType", data=np.where(grid.filled, 0, HIDDEN).astype(np.uint8), **pack)
+            g.create_dataset("node", data=grid.node.astype(np.int32 if n < 2**31 else np.int64), **pack)
+            if mirror:
+                g.create_dataset("mirrored", data=(grid.sign < 0).astype(np.uint8), **pack)
             for name, (shape, dtype) in fields.items():
-                src = h5py.VirtualSource(rel_h5, f"/snapshots/{name}", shape=shape)
-                fill = np.nan if dtype.kind == "f" else 0
+                ds = f["snapshots"][name]
                 for k in range(n_steps):
-                    layout = h5py.VirtualLayout(shape=shape[1:], dtype=dtype)
-                    layout[...] = src[k]
-                    g.create_virtual_dataset(f"snapshots/{name}/{k}", layout, fillvalue=fill)
+                    g.create_dataset(f"snapshots/{name}/{k}", data=grid.cells(ds[k].astype(dtype)), **pack)
 
+    static = [("node", grid.shape, np.dtype(np.int32 if n < 2**31 else np.int64))]
+    if mirror:
+        static.append(("mirrored", grid.shape, np.dtype(np.uint8)))
+    static.append(("vtkGhostType", grid.shape, np.dtype(np.uint8)))
     root = ET.Element("Xdmf", Version="3.0")
     series = ET.SubElement(ET.SubElement(root, "Domain"), "Grid", Name="snapshots", GridType="Collection",
                            CollectionType="Temporal")
     for k in range(n_steps):
-        grid = ET.SubElement(series, "Grid", Name=f"snapshot_{k}", GridType="Uniform")
-        topology = ET.SubElement(grid, "Topology", TopologyType="Polyvertex", NumberOfElements=str(n),
-                                 NodesPerElement="1")
-        _item(topology, f"{side_path.name}:/topology", (n, 1), np.dtype(np.int64))
-        geometry = ET.SubElement(grid, "Geometry", GeometryType="XY" if dim == 2 else "XYZ")
-        _item(geometry, f"{rel_h5}:/mesh/positions", (n, dim), pos_dtype)
-        ET.SubElement(grid, "Time", Value=repr(float(times[k])))
+        cell_grid = ET.SubElement(series, "Grid", Name=f"snapshot_{k}", GridType="Uniform")
+        ET.SubElement(cell_grid, "Topology", TopologyType="3DCoRectMesh",
+                      Dimensions=" ".join(map(str, grid.points_dims)))
+        geometry = ET.SubElement(cell_grid, "Geometry", GeometryType="ORIGIN_DXDYDZ")
+        _inline(geometry, grid.origin_zyx)
+        _inline(geometry, [grid.h] * 3)
+        ET.SubElement(cell_grid, "Time", Value=repr(float(times[k])))
         for name, (shape, dtype) in fields.items():
-            kind = "Scalar" if len(shape) == 2 else "Vector" if shape[2] in (2, 3) else "Matrix"
-            attribute = ET.SubElement(grid, "Attribute", Name=name, AttributeType=kind, Center="Node")
-            _item(attribute, f"{side_path.name}:/snapshots/{name}/{k}", shape[1:], dtype)
+            tail = shape[2:]
+            kind = "Scalar" if not tail else "Vector" if tail[0] in (2, 3) else "Matrix"
+            attribute = ET.SubElement(cell_grid, "Attribute", Name=name, AttributeType=kind, Center="Cell")
+            _item(attribute, f"{side_path.name}:/snapshots/{name}/{k}", grid.shape + tail, dtype)
+        for name, shape, dtype in static:
+            attribute = ET.SubElement(cell_grid, "Attribute", Name=name, AttributeType="Scalar", Center="Cell")
+            _item(attribute, f"{side_path.name}:/{name}", shape, dtype)
     ET.indent(root)
 
     _replace(side_path, write_companion)
