@@ -93,8 +93,9 @@ def test_checkpoint_on_two_devices_resumes_on_four_and_on_one(measured):
     m, _ = measured
     for name in ("resume_4", "resume_1"):
         # the third save interval's dispatch was interrupted while the second was in flight:
-        # t = 0 and the first frame were saved, with the checkpoint after the first
-        assert m[f"{name}_frames_before"] == 2
+        # the one driver saves the block in flight before it stops (0.3.0's sharded loop lost
+        # it): t = 0 and two frames, with the checkpoint after the second
+        assert m[f"{name}_frames_before"] == 3
         assert m[f"{name}_status"] == "complete"
         assert m[f"{name}_u"] <= TOL_RUN and m[f"{name}_series"] <= TOL_RUN
 
