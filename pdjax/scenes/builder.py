@@ -17,6 +17,7 @@ import numpy as np
 from .._version import __version__
 from ..dynamics.loading import BodyForce, Loading, Prescribed
 from ..dynamics.model import Model, Probe
+from ..dynamics.resources import check_scene
 from ..dynamics.time_functions import time_function
 from ..model.bonds import grid_bond_table, padded_bonds
 from ..model.geometry import Disc, Notch, Polygon, Segment, Slit, rectangle_grid
@@ -101,9 +102,56 @@ def _check_inside(spec: SceneSpec) -> None:
         if box is not None and (box[1] < x0 - tol or box[0] > x1 + tol or box[3] < y0 - tol or box[2] > y1 + tol):
             raise ValueError(f"{key}: the {region.shape} lies outside the body [{x0:g}, {x1:g}] x "
                              f"[{y0:g}, {y1:g}] m")
+        if region.shape == "edge":
+            _check_edge(key, region, spec, (x0, x1), (y0, y1), tol)
+    line = spec.crack_line
+    if line is not None and not y0 - tol <= line.y <= y1 + tol:
+        raise ValueError(f"crack_line.y: {line.y:g} m lies outside the body's x2 range [{y0:g}, {y1:g}] m")
+    if line is not None and not x0 - tol <= line.origin <= x1 + tol:
+        raise ValueError(f"crack_line.origin: {line.origin:g} m lies outside the body's x1 range [{x0:g}, {x1:g}] m")
     for i, probe in enumerate(spec.probes):
         if probe.at is not None and not inside(probe.at):
             raise ValueError(f"probes.{i}.at: {list(probe.at)} lies outside the body")
+
+
+def _check_edge(key: str, region: Region, spec: SceneSpec, xs, ys, tol: float) -> None:
+    """An edge layer's ``x`` / ``y`` span must meet the body and its depth fit inside it."""
+    for axis, span, (lo, hi) in (("x", region.x, xs), ("y", region.y, ys)):
+        if span is not None and (span[1] < lo - tol or span[0] > hi + tol):
+            raise ValueError(f"{key}.{axis}: {list(span)} lies outside the body's x{'12'[axis == 'y']} range "
+                             f"[{lo:g}, {hi:g}] m")
+    across = spec.body.height if region.edge in ("top", "bottom") else spec.body.width
+    depth = region.depth or spec.horizon
+    if depth > across * (1 + 1e-9):
+        raise ValueError(f"{key}.depth: {depth:g} m is deeper than the body ({across:g} m from the "
+                         f"{region.edge} edge to the opposite one)")
+
+
+def _nearby_m(spec: SceneSpec, even_rows: bool, tries: int = 2000) -> list:
+    """The nearest m below and above ``spec.m`` (at least 2) whose spacing ``h = horizon / m``
+    divides the body's width and height (into an even number of rows with ``even_rows``)."""
+    b = spec.body
+    a = b.width / spec.horizon
+    nx0 = int(round(a * spec.m))
+    found = []
+    for direction in (-1, 1):
+        for k in range(tries):
+            nx = nx0 + direction * k
+            m = nx / a
+            if m < 2:
+                break
+            ny = b.height / spec.horizon * m
+            nyi = round(ny)
+            if (m - spec.m) * direction > 1e-9 * spec.m and abs(nyi - ny) <= 1e-9 * max(ny, 1) \
+                    and (nyi % 2 == 0 or not even_rows):
+                found.append(float(f"{m:.6g}"))
+                break
+    return sorted(found)
+
+
+def _m_hint(spec: SceneSpec, even_rows: bool) -> str:
+    near = _nearby_m(spec, even_rows)
+    return f" (the nearest m that fit: {', '.join(f'{m:g}' for m in near)})" if near else ""
 
 
 def _load_fields(spec: SceneSpec, points: np.ndarray, active: np.ndarray):
@@ -127,10 +175,15 @@ def _check_mirror(spec: SceneSpec, grid, cuts, fields) -> None:
     y_m = spec.symmetry.mirror_y
     b = spec.body
     centre = b.origin[1] + 0.5 * b.height
-    if abs(centre - y_m) > 1e-9 * b.height or grid.ny % 2:
+    if abs(centre - y_m) > 1e-9 * b.height:
         raise ValueError(f"symmetry.mirror_y: the body [{b.origin[1]:g}, {b.origin[1] + b.height:g}] m in x2 "
-                         f"is not symmetric about x2 = {y_m:g} m (its centre line is {centre:g} m, "
-                         f"{grid.ny} rows)")
+                         f"(body.origin, body.height) is not symmetric about x2 = {y_m:g} m (its centre "
+                         f"line is {centre:g} m)")
+    if grid.ny % 2:
+        raise ValueError(f"m: the mirror line x2 = {y_m:g} m (symmetry.mirror_y) must fall between two rows of "
+                         f"nodes, so h = horizon / m must divide the body's height into an even number of "
+                         f"rows: m = {spec.m:g} gives h = {spec.h:.6g} m and {grid.ny} rows over "
+                         f"{b.height:g} m{_m_hint(spec, True)}")
     if not np.array_equal(grid.active, grid.active[:, ::-1]):
         raise ValueError("symmetry.mirror_y: the holes are not symmetric about the mirror line")
     offsets, valid = grid_bond_table(grid, spec.horizon, spec.material.influence, cuts)
@@ -139,24 +192,31 @@ def _check_mirror(spec: SceneSpec, grid, cuts, fields) -> None:
         if not np.array_equal(valid[k], valid[index[(dx, -dy)]][:, ::-1]):
             raise ValueError("symmetry.mirror_y: the pre-cracks or holes are not symmetric about the "
                              "mirror line (a bond and its mirror image differ)")
-    groups = {}
-    for load, (mag, profile, mask) in zip(spec.loads, fields):
+    groups, members = {}, {}
+    for i, (load, (mag, profile, mask)) in enumerate(zip(spec.loads, fields)):
         key = (load.kind, json.dumps(load.time, sort_keys=True), tuple(load.components))
         total, masks = groups.get(key, (0.0, np.zeros_like(mask)))
         groups[key] = (total + mag * profile, masks | mask)
-    for (kind, _, _), (total, masks) in groups.items():
+        members.setdefault(key, []).append(f"loads.{i}" + (f" {load.name!r}" if load.name else ""))
+    for key, (total, masks) in groups.items():
+        kind = key[0]
         mirrored = total[:, ::-1] * np.array([1.0, -1.0])
         scale = max(np.abs(total).max(), 1e-300)
         if not np.allclose(total, mirrored, rtol=0, atol=1e-12 * scale) or \
                 (kind in ("velocity", "displacement") and not np.array_equal(masks, masks[:, ::-1])):
             raise ValueError(f"symmetry.mirror_y: the {kind} loads are not symmetric about the mirror line "
-                             "(x1 components must be even and x2 components odd in x2)")
+                             f"(x1 components must be even and x2 components odd in x2; {', '.join(members[key])}: "
+                             "their regions, depths, values, time functions and components)")
 
 
-def build(spec: SceneSpec) -> Scene:
-    """Build the ``Scene`` a ``SceneSpec`` describes (``ValueError`` naming the key if it is wrong)."""
+def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
+    """Build the ``Scene`` a ``SceneSpec`` describes (``ValueError`` naming the key if it is wrong).
+
+    Before anything is allocated, ``dynamics.resources.check_scene`` estimates the scene's
+    memory and refuses one past the machine's (``ResourceError``) unless ``allow_large``."""
     require_x64(spec.precision)
     _check_inside(spec)
+    check_scene(spec, allow_large)
     b, mat = spec.body, spec.material
     h = spec.h
     dtype = jnp.float64 if spec.precision == "float64" else jnp.float32
@@ -165,8 +225,18 @@ def build(spec: SceneSpec) -> Scene:
     try:
         grid = rectangle_grid(b.width, b.height, h, b.origin[0], b.origin[1], notches=holes)
     except ValueError as err:
-        raise ValueError(f"m: {err} (h = horizon / m)") from None
+        mirror = spec.symmetry.mirror_y is not None
+        raise ValueError(f"m: {err} (h = horizon / m = {spec.horizon:g} / {spec.m:g})"
+                         f"{_m_hint(spec, mirror)}") from None
     pts = grid.points
+    if not grid.active.any():
+        whole = [i for i, g in enumerate(holes) if np.all(g.contains(pts))]
+        box = (f"the body [{b.origin[0]:g}, {b.origin[0] + b.width:g}] x [{b.origin[1]:g}, "
+               f"{b.origin[1] + b.height:g}] m")
+        if whole:
+            raise ValueError(f"body.holes.{whole[0]}: the {b.holes[whole[0]].shape} covers {box}: "
+                             "the holes remove every node")
+        raise ValueError(f"body.holes: together the holes remove every node of {box}")
     fields = _load_fields(spec, pts, grid.active)
     mirror = spec.symmetry.mirror_y is not None
     line_y = spec.symmetry.mirror_y if mirror else (spec.crack_line.y if spec.crack_line else 0.0)

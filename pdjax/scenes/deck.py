@@ -65,7 +65,10 @@ def _convert(tp, value, key: str):
     if origin is Union:
         if value is None and type(None) in args:
             return None
-        for option in (a for a in args if a is not type(None)):
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1:  # Optional[X]: X's own error (a list of the wrong length, ...)
+            return _convert(options[0], value, key)
+        for option in options:
             try:
                 return _convert(option, value, key)
             except DeckError:
@@ -149,7 +152,7 @@ def parse_deck(text: str, source: str = "<deck>", overrides=()) -> SceneSpec:
     try:
         tree = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise DeckError(f"{source}: not valid TOML: {err}") from None
+        raise DeckError(f"{source}: not a TOML deck: {err}") from None
     for item in overrides:
         if "=" not in item:
             raise DeckError(f"--set {item!r}: expected key=value")
@@ -167,34 +170,49 @@ def parse_deck(text: str, source: str = "<deck>", overrides=()) -> SceneSpec:
 def read_deck(deck: str, overrides=()) -> SceneSpec:
     """The ``SceneSpec`` of a deck file or bundled deck name."""
     path = deck_path(deck)
-    with open(path, "rb") as f:
-        text = f.read().decode()
-    return parse_deck(text, os.path.basename(path), overrides)
+    name = os.path.basename(path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as err:
+        raise DeckError(f"{name}: cannot read the deck: {err.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise DeckError(f"{name}: not a TOML deck: the file is not UTF-8 text (byte {err.start} is "
+                        f"{raw[err.start:err.start + 1]!r}); a deck is a text file of key = value lines") from None
+    return parse_deck(text, name, overrides)
 
 
-def build_deck(spec: SceneSpec, source: str = "<deck>"):
-    """The ``Scene`` of a parsed deck; a build error becomes a ``DeckError`` naming ``source``."""
+def build_deck(spec: SceneSpec, source: str = "<deck>", allow_large: bool = False):
+    """The ``Scene`` of a parsed deck; a build error becomes a ``DeckError`` naming ``source``
+    (a scene too large for this machine stays a ``ResourceError``, refused unless
+    ``allow_large``: ``dynamics/resources.py``)."""
+    from ..dynamics.resources import ResourceError
     from .builder import build
 
     try:
-        return build(spec)
+        return build(spec, allow_large=allow_large)
     except DeckError:
         raise
+    except ResourceError as err:
+        raise ResourceError(f"{source}: {err}") from None
     except ValueError as err:
         raise DeckError(f"{source}: {err}") from None
 
 
-def load_deck(deck: str, overrides=()):
-    """The ``Scene`` of a deck (``DeckError`` before anything is compiled if it is wrong)."""
-    return build_deck(read_deck(deck, overrides), os.path.basename(deck_path(deck)))
+def load_deck(deck: str, overrides=(), allow_large: bool = False):
+    """The ``Scene`` of a deck (``DeckError`` before anything is compiled if it is wrong;
+    ``ResourceError`` before anything is allocated if it cannot fit, unless ``allow_large``)."""
+    return build_deck(read_deck(deck, overrides), os.path.basename(deck_path(deck)), allow_large)
 
 
-def run_deck(deck: str, overrides=(), out=None, progress: bool = True, **kwargs):
+def run_deck(deck: str, overrides=(), out=None, progress: bool = True, allow_large: bool = False, **kwargs):
     """Build and run a deck with its ``[run]`` settings; returns the ``Result``."""
     from ..driver import simulate
 
     spec = read_deck(deck, overrides)
-    scene = build_deck(spec, os.path.basename(deck_path(deck)))
+    scene = build_deck(spec, os.path.basename(deck_path(deck)), allow_large)
     r = spec.run
     return simulate(scene, t_end=r.t_end, dt=r.dt, save_every=r.save_every, out=out,
                     snapshot_every=r.snapshot_every, progress=progress, fields=r.fields, **kwargs)

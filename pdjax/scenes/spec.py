@@ -152,6 +152,9 @@ class MaterialSpec:
         positive("E", self.E, "Pa")
         if self.E < 1e5:
             raise ValueError(f"E: {self.E!r} Pa is implausibly small; E is in Pa (3.24 GPa is 3.24e9)")
+        if self.E > 1e13:
+            raise ValueError(f"E: {self.E!r} Pa is implausibly large (diamond is 1.2e12); E is in Pa "
+                             "(3.24 GPa is 3.24e9)")
         positive("Gc", self.Gc, "J/m^2")
         positive("rho", self.rho, "kg/m^3")
         if not 1.0 <= self.rho <= 1e5:
@@ -242,6 +245,12 @@ class CrackLine:
     y: float = 0.0
     origin: float = 0.0
 
+    def __post_init__(self):
+        for key in ("y", "origin"):
+            value = getattr(self, key)
+            if not math.isfinite(value):
+                raise ValueError(f"{key}: expected a finite number in m, got {value!r}")
+
 
 @dataclass(frozen=True)
 class Run:
@@ -264,8 +273,16 @@ class Run:
         positive("save_every", self.save_every, "s")
         if not isinstance(self.snapshot_every, int) or self.snapshot_every < 1:
             raise ValueError(f"snapshot_every: expected a positive integer, got {self.snapshot_every!r}")
+        if not self.fields:
+            raise ValueError(f"fields: is empty: name at least one of {list(FIELDS)}")
         for f in self.fields:
             choice("fields", f, FIELDS)
+        twice = sorted({f for f in self.fields if self.fields.count(f) > 1})
+        if twice:
+            raise ValueError(f"fields: names {twice[0]!r} twice, got {list(self.fields)!r}")
+        if self.save_every > self.t_end * (1 + 1e-12):
+            raise ValueError(f"save_every: {self.save_every!r} s is longer than run.t_end = {self.t_end!r} s: "
+                             "the run would save no frame after t = 0; make run.save_every at most run.t_end")
 
 
 @dataclass(frozen=True)
