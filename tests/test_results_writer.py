@@ -175,3 +175,25 @@ def test_close_succeeds_with_a_swmr_reader_open_in_another_process(tmp_path):
         assert not os.path.exists(f"{path}.lock")
     finally:
         _kill(proc)
+
+
+def test_xdmf_of_a_file_another_process_is_writing(tmp_path):
+    """``write_xdmf`` while the run writes (SWMR): the snapshots flushed so far."""
+    from pdjax.io.xdmf import write_xdmf
+    path = tmp_path / "run.h5"
+    proc = _spawn(tmp_path, f"""
+        import time
+        from pdjax.io.hdf5 import ResultsWriter
+        w = ResultsWriter({str(path)!r}, {{"precision": "float64", "h": 1e-3}}, POSITIONS, np.full(N, 1e-6))
+        for k in range(3):
+            w.append(*frame(k))
+        print("ready", flush=True)
+        time.sleep(120)
+    """)
+    try:
+        write_xdmf(path)
+        with h5py.File(tmp_path / "run.xdmf.h5", "r") as g:
+            assert sorted(g["snapshots/u"]) == ["0", "1", "2"]
+            np.testing.assert_array_equal(g["snapshots/u/2"][()][0], frame(2)[1]["u"])  # noqa: F821
+    finally:
+        _kill(proc)

@@ -1,4 +1,4 @@
-"""XDMF export of a results file: each node one cell of a structured grid (3DCoRectMesh),
+"""XDMF export of a results file: each node one cell of a structured grid (3DSMesh),
 cells without a node hidden, a mirrored run shown whole.  Read back by parsing the XML and
 the companion file with h5py (meshio reads no structured grid); ParaView itself reads it in
 ``benchmarks/paraview.py`` and h5dump in ``tests/test_file_readers.py``."""
@@ -76,16 +76,23 @@ def mirrored(tmp_path):
 
 
 def _read(xdmf):
-    """Per snapshot: time, the grid (point dims, origin, spacing), {name: array} from the companion."""
+    """Per snapshot: time, the point dimensions (z, y, x), the lower corner (z, y, x), {name: array}."""
     root = ET.parse(xdmf).getroot()
     assert root.tag == "Xdmf" and root.get("Version") == "3.0"
     folder = os.path.dirname(xdmf)
     steps = []
     for grid in root.find("Domain/Grid").findall("Grid"):
         topology, geometry = grid.find("Topology"), grid.find("Geometry")
-        assert topology.get("TopologyType") == "3DCoRectMesh" and geometry.get("GeometryType") == "ORIGIN_DXDYDZ"
+        assert topology.get("TopologyType") == "3DSMesh" and geometry.get("GeometryType") == "XYZ"
         dims = tuple(int(x) for x in topology.get("Dimensions").split())
-        origin, spacing = ([float(x) for x in item.text.split()] for item in geometry.findall("DataItem"))
+        file_name, dataset = geometry.find("DataItem").text.strip().split(":")
+        with h5py.File(os.path.join(folder, file_name), "r") as g:
+            points = g[dataset][()]  # (z, y, x, 3) corner points
+        assert points.shape == dims + (3,)
+        origin = [float(points[0, 0, 0, 2]), float(points[0, 0, 0, 1]), float(points[0, 0, 0, 0])]  # z, y, x
+        kz, jy, ix = np.meshgrid(*(np.arange(d) for d in dims), indexing="ij")
+        np.testing.assert_allclose(points, np.stack([origin[2] + H * ix, origin[1] + H * jy, origin[0] + H * kz], -1),
+                                   rtol=0, atol=1e-15)  # a uniform lattice of spacing h
         arrays = {}
         for attribute in grid.findall("Attribute"):
             assert attribute.get("Center") == "Cell"
@@ -98,7 +105,7 @@ def _read(xdmf):
             assert arrays[name].shape == tuple(int(x) for x in item.get("Dimensions").split()), name
             if arrays[name].dtype == np.uint8:
                 assert item.get("NumberType") == "UChar", name  # unsigned char: ParaView's ghost type
-        steps.append((float(grid.find("Time").get("Value")), dims, origin, spacing, arrays))
+        steps.append((float(grid.find("Time").get("Value")), dims, origin, arrays))
     return steps
 
 
@@ -113,9 +120,9 @@ def test_every_node_is_one_cell_and_holes_are_hidden(results):
     positions = h5py.File(results, "r")["mesh/positions"][()]
     steps = _read(xdmf)
     assert len(steps) == S
-    for k, (t, dims, origin, spacing, arrays) in enumerate(steps):
+    for k, (t, dims, origin, arrays) in enumerate(steps):
         assert t == TIMES[k]
-        assert dims == (1, NY + 1, NX + 1) and spacing == [H, H, H]
+        assert dims == (1, NY + 1, NX + 1)
         np.testing.assert_allclose(origin, [0.0, 0.0, -0.01], atol=1e-15)
         expected = _fields(k, len(positions))
         assert set(arrays) == set(expected) | {"node", "vtkGhostType"}
@@ -149,7 +156,7 @@ def test_xml_kinds_and_relative_references_survive_a_move(results, tmp_path, mon
         shutil.move(path, moved / path.name)
     monkeypatch.chdir(tmp_path.parent)
     after = _read(str(moved / "run.xdmf"))
-    for (_, _, _, _, a), (_, _, _, _, b) in zip(before, after):
+    for (_, _, _, a), (_, _, _, b) in zip(before, after):
         for name in a:
             np.testing.assert_array_equal(a[name], b[name])
     assert not [p for p in os.listdir(moved) if p.endswith(".tmp")]  # atomic writes leave nothing
@@ -158,7 +165,7 @@ def test_xml_kinds_and_relative_references_survive_a_move(results, tmp_path, mon
 def test_a_mirrored_run_is_shown_whole(mirrored):
     xdmf = write_xdmf(mirrored)
     positions = h5py.File(mirrored, "r")["mesh/positions"][()]
-    for k, (_, dims, origin, _, arrays) in enumerate(_read(xdmf)):
+    for k, (_, dims, origin, arrays) in enumerate(_read(xdmf)):
         assert dims == (1, 2 * NY + 1, NX + 1)  # both halves
         np.testing.assert_allclose(origin, [0.0, 0.004 - NY * H, -0.01], atol=1e-15)
         ghost = arrays["vtkGhostType"]
@@ -185,7 +192,7 @@ def test_three_dimensional_positions_give_a_3d_grid(tmp_path):
     with h5py.File(path, "a") as f:  # 3-component vectors
         del f["snapshots/u"]
         f["snapshots/u"] = np.arange(S * len(positions) * 3, dtype=float).reshape(S, -1, 3)
-    _, dims, origin, _, arrays = _read(write_xdmf(path))[-1]
+    _, dims, origin, arrays = _read(write_xdmf(path))[-1]
     assert dims == (3, 4, 5) and origin == [0.0, 0.0, 0.0]
     assert arrays["u"].shape == (2, 3, 4, 3) and arrays["vtkGhostType"][1, 1, 1] == HIDDEN
     assert (arrays["vtkGhostType"] == 0).sum() == len(positions)

@@ -5,14 +5,18 @@ A ParaView user opens ``run.xdmf`` (File > Open, "Xdmf3 Reader S" or "T") and se
 whole body as a grid of square cells, one per node, at every snapshot time.
 
 The mesh: the nodes sit at the cell centres of a uniform grid of spacing ``h`` (the file's
-attribute), so each node is one cell of a ``3DCoRectMesh`` (``ORIGIN_DXDYDZ`` geometry: the
-grid's corner and spacing, no coordinate array).  A 2-D run is one layer of cells in the
-z = 0 plane (point dimensions ``1, ny + 1, nx + 1``; ParaView's Xdmf3 readers put a
-``2DCoRectMesh`` in the y-z plane, hence the 3-D form); a 3-D position array gives
-``nz, ny, nx`` cells.  The grid is the bounding box of the nodes: cells without a node
-(holes, the nodes a notch removed, corners outside the body) are hidden through the cell
-array ``vtkGhostType`` (32 = HIDDENCELL, which ParaView honours: they are neither drawn nor
-picked) and hold NaN in float fields, 0 in the others.
+attribute), so each node is one cell of a structured grid, a ``3DSMesh`` whose ``XYZ``
+geometry is the grid's corner points (``/points`` in the companion; a regular lattice, it
+compresses to almost nothing).  A 2-D run is one layer of cells in the z = 0 plane (point
+dimensions ``1, ny + 1, nx + 1``); a 3-D position array gives ``nz, ny, nx`` cells.  The
+grid is the bounding box of the nodes: cells without a node (holes, the nodes a notch
+removed, corners outside the body) are hidden through the cell array ``vtkGhostType``
+(32 = HIDDENCELL: ParaView neither draws nor picks them) and hold NaN in float fields, 0 in
+the others.  Why not the lighter ``3DCoRectMesh`` (origin and spacing only): ParaView shows
+the image data it becomes with its "Slice" representation by default, which ignores
+``vtkGhostType`` and paints hidden cells in the NaN colour; a structured grid opens as
+"Surface", which hides them.  (``2DCoRectMesh`` lands in the y-z plane, and ParaView 5.11's
+Xdmf3 readers read a ``3DRectMesh``'s coordinates as garbage.)
 
 A mirrored run (attributes ``symmetric``, ``mirror_y``: only the half x2 > mirror_y is
 stored) is shown whole: the other half is the reflection about x2 = mirror_y, scalars
@@ -78,11 +82,6 @@ def _item(parent, ref: str, shape, dtype: np.dtype) -> None:
                   NumberType=number, Precision=str(dtype.itemsize)).text = ref
 
 
-def _inline(parent, values) -> None:
-    ET.SubElement(parent, "DataItem", Dimensions=str(len(values)), Format="XML", NumberType="Float",
-                  Precision="8").text = " ".join(repr(float(v)) for v in values)
-
-
 def _truthy(value) -> bool:
     return bool(np.asarray(value).item()) if value is not None else False
 
@@ -138,9 +137,13 @@ class CellGrid:
         """Point dimensions in XDMF order (z, y, x): one z layer for a 2-D grid."""
         return ((1,) if self.dim == 2 else ()) + tuple(s + 1 for s in self.shape)
 
-    @property
-    def origin_zyx(self) -> list:
-        return ([0.0] if self.dim == 2 else []) + list(self.corner[::-1])
+    def points(self) -> np.ndarray:
+        """The grid's corner points, ``points_dims + (3,)`` (x, y, z; z = 0 in 2-D), m."""
+        axes = [self.corner[a] + self.h * np.arange(self.shape[self.dim - 1 - a] + 1) for a in range(self.dim)]
+        if self.dim == 2:
+            axes.append(np.zeros(1))
+        z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
+        return np.stack([x, y, z], axis=-1)
 
     def cells(self, values, odd_components=(1,)) -> np.ndarray:
         """The node values ``(N,)`` or ``(N, c)`` on the grid: mirrored cells get their source's
@@ -206,6 +209,7 @@ def write_xdmf(h5_path, xdmf_path=None) -> str:
     def write_companion(tmp):
         pack = dict(compression="gzip", compression_opts=4, shuffle=True)
         with open_results(h5_path) as f, h5py.File(tmp, "w", libver=_LIBVER) as g:
+            g.create_dataset("points", data=grid.points(), **pack)
             g.create_dataset("vtkGhostType", data=np.where(grid.filled, 0, HIDDEN).astype(np.uint8), **pack)
             g.create_dataset("node", data=grid.node.astype(np.int32 if n < 2**31 else np.int64), **pack)
             if mirror:
@@ -224,11 +228,9 @@ def write_xdmf(h5_path, xdmf_path=None) -> str:
                            CollectionType="Temporal")
     for k in range(n_steps):
         cell_grid = ET.SubElement(series, "Grid", Name=f"snapshot_{k}", GridType="Uniform")
-        ET.SubElement(cell_grid, "Topology", TopologyType="3DCoRectMesh",
-                      Dimensions=" ".join(map(str, grid.points_dims)))
-        geometry = ET.SubElement(cell_grid, "Geometry", GeometryType="ORIGIN_DXDYDZ")
-        _inline(geometry, grid.origin_zyx)
-        _inline(geometry, [grid.h] * 3)
+        ET.SubElement(cell_grid, "Topology", TopologyType="3DSMesh", Dimensions=" ".join(map(str, grid.points_dims)))
+        geometry = ET.SubElement(cell_grid, "Geometry", GeometryType="XYZ")
+        _item(geometry, f"{side_path.name}:/points", grid.points_dims + (3,), np.dtype(np.float64))
         ET.SubElement(cell_grid, "Time", Value=repr(float(times[k])))
         for name, (shape, dtype) in fields.items():
             tail = shape[2:]
