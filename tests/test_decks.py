@@ -46,11 +46,27 @@ save_every = 1e-6
 """
 
 
+#: Each bundled deck at a coarse horizon (a fast build): (override, integrated nodes, unique bonds).
+COARSE = {"sen": ("horizon=1e-2", 2400, 50312), "crack_branching": ("horizon=4e-3", 2000, 41512),
+          "kalthoff_winkler": ("horizon=1e-2", 1600, 33072)}
+
+
 def test_bundled_decks_parse_and_build():
+    """Every bundled deck parses as written and builds (at a coarse horizon, about 8 s in all)
+    to the node and bond counts it always had; its full-size node count is the README's."""
+    from pdjax.dynamics.resources import scene_estimate
     assert set(bundled()) >= {"sen", "crack_branching", "kalthoff_winkler"}
+    full = {"sen": 38400, "crack_branching": 32000, "kalthoff_winkler": 40000}
     for name in bundled():
         spec = read_deck(name)
         assert spec.name == name
+        if name in full:
+            assert scene_estimate(spec).nodes == full[name]
+        override, nodes, bonds = COARSE.get(name, (None, None, None))
+        scene = pdjax.load_deck(name, [override] if override else [])
+        assert scene.meta["scene"] == name and scene.n_nodes > 0
+        if nodes is not None:
+            assert (scene.meta["n_nodes"], scene.meta["n_bonds"]) == (nodes, bonds)
 
 
 def test_sen_deck_is_the_sen_shortcut():

@@ -187,7 +187,7 @@ def scene_estimate(spec) -> SceneEstimate:
     h = spec.horizon / spec.m
     nx, ny = _count(max(1.0, round(b.width / h))), _count(max(1.0, round(b.height / h)))
     s = 8 if spec.precision == "float64" else 4
-    offsets = count_offsets(spec.m, half=True) if spec.m <= 1e6 else _count(math.pi * spec.m**2 / 2)
+    offsets = count_offsets(spec.m, half=True) if spec.m <= 1e6 else _count(math.pi * spec.m * spec.m / 2)
     mirror = spec.symmetry.mirror_y is not None
     cells = nx * ny
     per_node = NODE_FLOATS * s + NODE_BYTES
