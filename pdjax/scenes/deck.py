@@ -6,7 +6,10 @@ The deck's tables are the fields of ``SceneSpec`` (``spec.py``): top-level ``nam
 units throughout (m, s, kg, Pa, J/m^2).  The reader walks the spec's type hints, so every
 key of the spec is a key of the deck and nothing else is: an unknown key (with the nearest
 known name), a missing required key, a wrong type, a bad value, a region outside the body or
-a broken mirror is one ``DeckError`` naming the key, raised before anything is compiled.
+a broken mirror is one ``DeckError`` naming the key, raised before anything is compiled; a
+file that is not UTF-8 text or not TOML is "not a TOML deck".  A scene past this machine's
+memory is a ``ResourceError`` (``dynamics/resources.py``) raised before anything is
+allocated, unless ``allow_large``.
 
 Bundled decks live in ``pdjax/scenes/decks/``; ``bundled()`` lists them and a bare name
 (``"sen"``) finds one.
