@@ -204,7 +204,7 @@ def run_deck_cli(args) -> int:
     path = deck_path(args.deck)
     out = args.out or os.path.splitext(os.path.basename(path))[0] + ".h5"
     _check_sidecars(out, path)
-    scene = build_deck(spec, os.path.basename(path))
+    scene = build_deck(spec, os.path.basename(path), allow_large=args.allow_large)
     return _simulate_and_report(scene, spec.run, out, args, t0)
 
 
@@ -227,6 +227,7 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
     result = pdjax.simulate(scene, t_end=run.t_end, dt=run.dt, save_every=run.save_every, out=out,
                             snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields,
                             devices=_mesh_devices(args), overwrite=args.overwrite, resume=args.resume,
+                            allow_large=args.allow_large,
                             checkpoint_every=0 if distributed else args.checkpoint_every)
     if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.parts)
         from pdjax.parallel.parts import part_path
@@ -271,7 +272,8 @@ def run_sen(args) -> int:
     scene = pdjax.sen(horizon=args.horizon, m=args.m, preset=args.preset, influence=args.influence,
                       c=args.c, beta=args.beta, E=args.E, Gc=args.Gc, rho=args.rho, f0=args.f0,
                       failure=args.failure == "on", k=args.k, layout=args.layout,
-                      precision=args.precision, symmetric=not args.full_domain, notch=args.notch)
+                      precision=args.precision, symmetric=not args.full_domain, notch=args.notch,
+                      allow_large=args.allow_large)
     run = Run(args.t_end, dt, args.save_every, args.snapshot_every)
     return _simulate_and_report(scene, run, args.out, args, t0)
 

@@ -26,10 +26,11 @@ import numpy as np
 
 from .dynamics.cracks import CrackTracker, crack_speed
 from .dynamics.execution import LocalExecution
+from .dynamics.resources import check_run, snapshot_bytes
 from .dynamics.guards import SimulationError, body_size, check_displacement, check_energy
 from .dynamics.timeline import capped_t_end, check_run_times, resolve_time_step, save_blocks
-from .io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, Result, ResultsWriter, WriterLock, check_writable,
-                      read_checkpoint, read_results)
+from .io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, FileSnapshots, Result, ResultsWriter, WriterLock,
+                      check_writable, read_checkpoint, read_results)
 from .io.xdmf import write_xdmf
 
 #: Suffixes a results file may have (its sidecars are ``.xdmf``, ``.xdmf.h5``, ``.png``, ``.lock``).
@@ -41,7 +42,7 @@ RESUME_FREE = frozenset({"pdjax_version", "status", "wall_s", "devices", "device
 def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6,
              out=None, snapshot_every: int = 1, progress: bool = True, state=None,
              checkpoint_every: int = 0, resume: bool = False, fields=None, xdmf: bool = True,
-             devices=None, overwrite: bool = False, execution=None) -> Result:
+             devices=None, overwrite: bool = False, allow_large: bool = False, execution=None) -> Result:
     """Run the explicit scheme and return the saved series and snapshots.
 
     Args:
@@ -65,10 +66,14 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
             device, unsharded.  On a CPU, N devices must exist before JAX starts
             (``pdjax.parallel.use_cpu_devices``); fewer raise a ValueError.
         overwrite: replace an existing ``out`` (default: refused).
+        allow_large: run even where the estimate of the output exceeds the free disk, or the
+            snapshots held in memory (no ``out``) the free memory (``dynamics.resources.check_run``;
+            default: refused before anything is compiled).  A run estimated past an hour warns.
         execution: an ``Execution`` to run the steps (default: from ``devices``).
 
     Returns:
-        ``Result`` with ``series`` (every frame, t = 0 included) and ``snapshots``.
+        ``Result`` with ``series`` (every frame, t = 0 included) and ``snapshots`` (with
+        ``out``, read from the file when asked: memory does not grow with the saves).
 
     Raises:
         ValueError: bad input, before anything is compiled or written.
@@ -90,6 +95,13 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     if (checkpoint_every or resume) and not execution.resumable:
         raise ValueError("checkpoints and resume are not available in multi-process runs yet")
     n_total, per_save, blocks = save_blocks(t_end, dt, save_every)
+    n_snapshots = 1 + len(blocks) // snapshot_every
+    snap = snapshot_bytes(len(execution.positions), fields, scene.meta.get("precision", "float64"))
+    # on disk: the snapshots, and their grid-shaped copies in the XDMF companion (the whole
+    # body of a mirrored run)
+    copies = 1 + ((2 if scene.meta.get("symmetric") else 1) if xdmf else 0)
+    check_run(n_total, scene.meta["n_bonds"], len(blocks) + 1, n_snapshots, snap * copies, out, allow_large,
+              precision=scene.meta.get("precision", "float64"), in_memory=out is None)
     attrs = {**scene.attrs(), "dt": dt, "t_end": n_total * dt, "save_every": per_save * dt,
              "snapshot_every": snapshot_every, "fields": ",".join(fields), **execution.attrs}
     path = None if out is None else execution.path(os.fspath(out))
@@ -152,9 +164,10 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
         snap = None
         if snapshot:
             snap = {k: execution.node_field(nodes, k) for k in fields}
-            result.snapshots["t"].append(row["t"])
-            for k, v in snap.items():
-                result.snapshots[k].append(v)
+            if writer is None:  # with a file, the Result reads its snapshots from it
+                result.snapshots["t"].append(row["t"])
+                for k, v in snap.items():
+                    result.snapshots[k].append(v)
             if "u" in snap and not warned and check_displacement(snap["u"], size, row["t"]):
                 warned.append(True)
         if writer is not None:
@@ -333,17 +346,12 @@ def _value(attrs, key):
 
 
 def restore_frames(result, previous, done: int, tracker) -> None:
-    """Resuming: the series of the first ``done`` frames and the snapshots up to them, from the
-    previous part's file; the crack tracker continues its tip ids."""
+    """Resuming: the series of the first ``done`` frames from the previous part's file (its
+    snapshots stay there); the crack tracker continues its tip ids."""
     for k in result.series:
         result.series[k] = list(previous.series[k][:done + 1])
     if tracker is not None:
         tracker.resume(result.series["crack_tips"], result.series["crack_tip_ids"])
-    t_last = result.series["t"][-1]
-    keep = np.asarray(previous.snapshots.get("t", [])) <= t_last * (1 + 1e-12)
-    for k in result.snapshots:
-        saved_k = previous.snapshots.get(k)
-        result.snapshots[k] = list(np.asarray(saved_k)[keep]) if saved_k is not None and keep.size else []
 
 
 def close_run(result, writer, bar, status: str, spent: float, resumed: bool, out, xdmf: bool) -> None:
@@ -357,6 +365,7 @@ def close_run(result, writer, bar, status: str, spent: float, resumed: bool, out
     if writer is not None:
         previous_wall = float(writer.file.attrs.get("wall_s", 0.0)) if resumed else 0.0
         writer.close(status, {"wall_s": spent + previous_wall}, {"crack_speed": result.series["crack_speed"]})
+        result.snapshots = FileSnapshots(out)
         if xdmf and len(result.snapshots["t"]):
             write_xdmf(out)
 

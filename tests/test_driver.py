@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import pdjax
+import pdjax.dynamics.execution
 from conftest import small_sen
 from pdjax.driver import differing_settings
 from pdjax.dynamics.guards import SimulationError, UnphysicalDisplacementWarning, check_energy
@@ -192,6 +193,7 @@ jax.config.update("jax_enable_x64", True)
 sys.path.insert(0, {tests!r})
 from conftest import small_sen
 import pdjax
+import pdjax.dynamics.execution
 pdjax.simulate(small_sen(), t_end=200e-6, dt=0.05e-6, save_every=2e-6, out={out!r}, progress=False,
                checkpoint_every=1)
 """
@@ -241,3 +243,26 @@ def test_a_second_writer_is_refused_and_sigkill_resumes(tmp_path, scene):
     back = pdjax.read_results(out)
     assert back.attrs["status"] == "complete"
     np.testing.assert_array_equal(back.snapshots["u"], whole.snapshots["u"])
+
+
+class _Sentinel(Exception):
+    pass
+
+
+class _NoStart(pdjax.dynamics.execution.LocalExecution):
+    """Stops the run where stepping would start: what came before it was only checks."""
+
+    def start(self, state):
+        raise _Sentinel
+
+
+def test_a_run_that_cannot_fit_is_refused_and_a_long_one_warns(tmp_path, scene):
+    """0.3.0 started 1e6 frames (the disk fills) or 9e8 steps without a word."""
+    from pdjax.dynamics.resources import LongRunWarning, ResourceError
+    out = str(tmp_path / "huge.h5")
+    with pytest.raises(ResourceError, match="allow_large"):
+        pdjax.simulate(scene, t_end=1e6 * 2e-6, dt=0.05e-6, save_every=2e-6, out=out, progress=False)
+    assert not os.path.exists(out)
+    with pytest.warns(LongRunWarning), pytest.raises(_Sentinel):
+        pdjax.simulate(scene, t_end=9e8 * 0.05e-6, dt=0.05e-6, save_every=1e-3, progress=False,
+                       execution=_NoStart(scene))

@@ -91,7 +91,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io.hdf5 import open_results
+from ..io.hdf5 import FileSnapshots, open_results
 from ..model.lefm import wave_speeds
 
 #: Times of the paper's figures, s.
@@ -122,6 +122,8 @@ class Run:
         from ..io.hdf5 import Result
         self._cache = {}
         self.unlocked = False
+        if isinstance(source, Result) and isinstance(source.snapshots, FileSnapshots):
+            source = source.snapshots.path  # a run written to a file: read it there, frame by frame
         if isinstance(source, Result):
             self.path, self._result = None, source
             self.attrs = dict(source.attrs)

@@ -59,6 +59,7 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import h5py
@@ -85,8 +86,9 @@ LIBVER = ("v110", "v110")
 
 @dataclass
 class Result:
-    """A run in memory: ``attrs`` (dict), ``positions``, ``volumes``, ``series`` and
-    ``snapshots`` (dicts of numpy arrays, as in the file)."""
+    """A run: ``attrs`` (dict), ``positions``, ``volumes``, ``series`` (a dict of numpy
+    arrays, as in the file) and ``snapshots`` (a dict of numpy arrays; for a run written to a
+    file, a ``FileSnapshots`` that reads them from it when asked)."""
 
     attrs: dict
     positions: np.ndarray
@@ -97,6 +99,37 @@ class Result:
     def snapshot_at(self, t: float) -> int:
         """Index of the snapshot closest to time ``t`` (s)."""
         return int(np.argmin(np.abs(np.asarray(self.snapshots["t"]) - t)))
+
+
+class FileSnapshots(Mapping):
+    """The snapshots of a results file, read from it when asked: ``snapshots["u"]`` reads
+    ``/snapshots/u`` whole, ``snapshots.frame("u", k)`` one snapshot.  Nothing is held in
+    memory between calls, so a long run's ``Result`` does not grow with its saves."""
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        with open_results(self.path) as f:
+            self._names = tuple(f["snapshots"]) if "snapshots" in f else ()
+
+    def __getitem__(self, name):
+        if name not in self._names:
+            raise KeyError(name)
+        with open_results(self.path) as f:
+            return f["snapshots"][name][...]
+
+    def frame(self, name: str, k: int) -> np.ndarray:
+        """Snapshot ``k`` of field ``name``."""
+        with open_results(self.path) as f:
+            return f["snapshots"][name][k]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+    def __repr__(self):
+        return f"FileSnapshots({self.path!r}: {', '.join(self._names)})"
 
 
 def _attr(value):

@@ -218,4 +218,5 @@ def run_deck(deck: str, overrides=(), out=None, progress: bool = True, allow_lar
     scene = build_deck(spec, os.path.basename(deck_path(deck)), allow_large)
     r = spec.run
     return simulate(scene, t_end=r.t_end, dt=r.dt, save_every=r.save_every, out=out,
-                    snapshot_every=r.snapshot_every, progress=progress, fields=r.fields, **kwargs)
+                    snapshot_every=r.snapshot_every, progress=progress, fields=r.fields,
+                    allow_large=allow_large, **kwargs)

@@ -82,7 +82,7 @@ def sen_spec(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", 
 
 
 def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
-        kernel: str | None = None, **kwargs) -> Scene:
+        kernel: str | None = None, allow_large: bool = False, **kwargs) -> Scene:
     """Build the single-edge-notch scene.
 
     Args:
@@ -97,6 +97,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
         layout: ``"stencil"`` (grid shifts, fused kernel) or ``"padded"`` (neighbour table,
             ``-grad PD``).
         kernel: ``"fused"`` (stencil only) or ``"grad"``; default by layout.
+        allow_large: build even a scene estimated past this machine's memory
+            (``dynamics.resources.check_scene``; default: refused before allocating).
         precision: ``"float64"`` (needs JAX's x64 mode on) or ``"float32"``; default: JAX's
             mode when called, ``"float64"`` if ``jax_enable_x64`` is on, else ``"float32"``.
         notch: ``"slit"`` (default), ``"rectangle"`` or ``"rounded"`` (module docstring).
@@ -114,7 +116,7 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     if kernel not in (None, "fused", "grad") or (kernel == "fused" and layout != "stencil"):
         raise ValueError(f"kernel {kernel!r} is not available for layout {layout!r}")
     spec = sen_spec(horizon, m, preset, **kwargs)
-    scene = build(spec)
+    scene = build(spec, allow_large=allow_large)
     meta = {**scene.meta, "notch": kwargs.get("notch", "slit"),
             "notch_length": float(kwargs.get("notch_length", 0.025))}
     model = scene.model
