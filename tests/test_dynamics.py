@@ -84,3 +84,45 @@ def test_stencil_and_padded_runs_agree():
     b = pdjax.simulate(small_sen(layout="padded"), **kw)
     ua, ub = a.snapshots["u"][-1], b.snapshots["u"][-1]
     assert np.max(np.abs(ua - ub)) <= 1e-10 * np.max(np.abs(ub))
+
+
+def test_energy_balance_with_fracture_converges_at_second_order():
+    """The balance ``K + PD + fracture - W`` through bond failure, at three time steps.
+
+    Scene: eps = 10 mm, m = 3 (2,700 nodes), f0 = 3e11 Pa/s ramped to 50 us (a traction of
+    15 MPa): the plate tears along the inner edge of both load layers (x2 = +-0.14 m), 864
+    bonds broken between 40 and 80 us (8 by 60 us), holding 97.2 J/m, 1.7% of the work W = 5,701 J/m.
+
+    Velocity Verlet with the trapezoid rule on the external power is second order, and a bond
+    breaks at ``|S| > k S_c`` (k = 10) where its energy has saturated (within exp(-50) of
+    ``c (1 - exp(-k^2/2))``, the value the fracture term books), so breaking adds no error of
+    its own: the residual is C dt^2 and halving dt divides it by 4.  Measured ratios at
+    t = 20, 40, ..., 100 us: 3.995 to 4.002 (dt = 0.8 / 0.4 / 0.2 us, i.e. 0.39 / 0.19 / 0.1
+    of the stability limit 2.06 us); the next term of a time-symmetric scheme is O(dt^4),
+    1e-3 of the ratio here, so the bound is 4 +- 0.05.  A fracture term that booked the wrong
+    energy (or none: the residual would be -97 J/m, 1.7% of W, whatever dt) leaves a part that
+    does not shrink with dt and the ratio falls towards 1.  The residual itself is at most
+    9.2e-4 of W (t = 20 us, dt = 0.8 us), 1.1e-3 with a 20% margin on the measured value.
+
+    One compile: 25 steps per frame at every dt (dt is an argument of the compiled block).
+    """
+    scene = pdjax.sen(horizon=0.01, m=3, f0=3e11, ramp_time=50e-6)
+    runs = {}
+    for dt in (0.8e-6, 0.4e-6, 0.2e-6):
+        s = pdjax.simulate(scene, t_end=100e-6, dt=dt, save_every=25 * dt, progress=False).series
+        every = round(20e-6 / (25 * dt))  # the frames at t = 0, 20, ..., 100 us
+        runs[dt] = {k: np.asarray(v)[::every] for k, v in s.items()}
+    coarse, mid, fine = runs.values()
+    np.testing.assert_allclose(fine["t"], np.arange(6) * 20e-6, rtol=1e-12)
+    for r in runs.values():  # the same bonds break at every dt, from 40 us on
+        np.testing.assert_array_equal(r["failed_bonds"][[2, 3, 5]], [0, 8, 864])
+        assert r["fracture_energy"][-1] == pytest.approx(97.2154637, rel=1e-8)
+        assert r["fracture_energy"][-1] == pytest.approx(0.017 * r["external_work"][-1], rel=0.01)
+    W = fine["external_work"][1:]
+    res = {dt: r["energy_residual"][1:] for dt, r in runs.items()}
+    # the balance as the series states it, from its parts
+    np.testing.assert_allclose(fine["kinetic_energy"] + fine["strain_energy"] + fine["fracture_energy"]
+                               - fine["external_work"], fine["energy_residual"], rtol=0, atol=1e-12 * W[-1])
+    assert np.max(np.abs(res[0.8e-6] / W)) < 1.1e-3
+    for big, small in ((0.8e-6, 0.4e-6), (0.4e-6, 0.2e-6)):
+        np.testing.assert_allclose(res[big] / res[small], 4.0, atol=0.05)
