@@ -34,8 +34,9 @@ def _output_arguments(p) -> None:
     g.add_argument("--overwrite", action="store_true", help="replace an existing results file (default: refused)")
     g.add_argument("--resume", action="store_true",
                    help="continue the interrupted run in OUT from its last checkpoint (same settings)")
-    g.add_argument("--checkpoint-every", type=int, default=1, metavar="N",
-                   help="store the stepper state in OUT every N saves, for --resume (default 1; 0: never)")
+    g.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
+                   help="store the stepper state in OUT every N saves, for --resume (default: at every "
+                        "snapshot; 0: never)")
     g.add_argument("--allow-large", action="store_true",
                    help="run a scene or a run past this machine's memory, disk or an hour (default: refused)")
 
@@ -228,7 +229,8 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
                             snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields,
                             devices=_mesh_devices(args), overwrite=args.overwrite, resume=args.resume,
                             allow_large=args.allow_large,
-                            checkpoint_every=0 if distributed else args.checkpoint_every)
+                            checkpoint_every=0 if distributed else (
+                                run.snapshot_every if args.checkpoint_every is None else args.checkpoint_every))
     if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.parts)
         from pdjax.parallel.parts import part_path
         import jax

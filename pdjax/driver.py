@@ -147,7 +147,7 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
     size = body_size(scene.positions, scene.meta["h"])
     warned = []
 
-    def record(series, nodes, index, snapshot):
+    def record(series, nodes, index, snapshot, flush=True):
         row = {k: execution.value(series, k) for k in series_keys if k != "crack_length"}
         padded = np.full((MAX_TIPS, 2), np.nan)
         padded_ids = np.full(MAX_TIPS, -1, np.int64)
@@ -171,7 +171,7 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
             if "u" in snap and not warned and check_displacement(snap["u"], size, row["t"]):
                 warned.append(True)
         if writer is not None:
-            writer.append(row, snap, padded, padded_ids)
+            writer.append(row, snap, padded, padded_ids, flush=flush)
         return row
 
     bar = _progress(n_total * dt, progress and execution.attrs.get("part", 0) == 0)
@@ -184,41 +184,45 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
         e0 = float(result.series["kinetic_energy"][0] + result.series["strain_energy"][0])
         t_wall, step0 = time.perf_counter(), None
 
-        def finish(index, n, start, block_xs, series, nodes, snapshot):
-            """Host work of one block: checks, saving, checkpoint, progress."""
+        def finish(first, n, k, start, block_xs, batch, series, nodes, snapshot):
+            """Host work of one batch of ``k`` frames: checks, saving, checkpoint, progress."""
             nonlocal step0
-            if not bool(execution.value(series, "finite")):
-                where = execution.locate_nonfinite(start, dt_arr, n, dt)
-                raise SimulationError(f"the state became NaN/Inf {where}; frames up to "
-                                      f"t = {result.series['t'][-1] * 1e6:.4f} us are saved")
-            row = record(series, nodes, index, snapshot)
-            check_energy(row, e0)
+            frames = (execution.unstack(batch) if batch is not None else []) + [(series, nodes)]
+            for j, (series_j, nodes_j) in enumerate(frames):
+                if not bool(execution.value(series_j, "finite")):
+                    if writer is not None:
+                        writer.file.flush()
+                    where = execution.locate_nonfinite(start, dt_arr, n * k, dt)
+                    raise SimulationError(f"the state became NaN/Inf {where}; frames up to "
+                                          f"t = {result.series['t'][-1] * 1e6:.4f} us are saved")
+                row = record(series_j, nodes_j, first + j, snapshot and j == k - 1, flush=j == k - 1)
+                check_energy(row, e0)
+            index = first + k - 1
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
                 writer.checkpoint(execution.gather(block_xs), index)
             if bar is not None:
-                step0 = int(row["step"]) - n if step0 is None else step0
+                step0 = int(row["step"]) - n * k if step0 is None else step0
                 rate = (int(row["step"]) - step0) / max(time.perf_counter() - t_wall, 1e-9)
                 tip = row.get("crack_tip", row["crack_length"])
                 bar.set_postfix_str(f"{rate:.0f} steps/s, {'tip' if 'crack_tip' in row else 'crack'} "
                                     f"{tip * 1e3:.1f} mm" + (f" on {execution.attrs['devices']} devices"
                                                              if "devices" in execution.attrs else ""))
-                bar.update(n * dt * 1e6)
+                bar.update(n * k * dt * 1e6)
 
         pending = None
-        for index, n in enumerate(blocks, start=1):
-            if index <= done:
-                continue
-            start, snapshot = xs, index % snapshot_every == 0
-            try:
-                xs, series, nodes = execution.advance(xs, dt_arr, n, snapshot, fields)
-            except BaseException:  # interrupted: keep the block already computed
+        for first, n, k in batches(blocks, done, snapshot_every, checkpoint_every):
+            start, snapshot = xs, (first + k - 1) % snapshot_every == 0
+            try:  # k - 1 frames of series in one program, then the batch's last frame
+                ys, batch = execution.advance_series(xs, dt_arr, n, k - 1, fields) if k > 1 else (xs, None)
+                ys, series, nodes = execution.advance(ys, dt_arr, n, snapshot, fields)
+            except BaseException:  # interrupted: keep the batch already computed
                 if pending is not None:
-                    xs = pending[3]
                     finish(*pending)
                 raise
+            xs = ys
             if pending is not None:
                 finish(*pending)
-            pending = (index, n, start, xs, series, nodes, snapshot)
+            pending = (first, n, k, start, xs, batch, series, nodes, snapshot)
         if pending is not None:
             finish(*pending)
     except BaseException as err:
@@ -228,6 +232,30 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
         result.state = execution.gather(xs) if execution.resumable else None
         close_run(result, writer, bar, status, time.perf_counter() - t_start, bool(done), path, xdmf)
     return result
+
+
+#: Series frames computed in one compiled program at most (the batch ends earlier at a
+#: snapshot or checkpoint frame, or where the block length changes).
+BATCH_FRAMES = 64
+
+
+def batches(blocks: list, done: int, snapshot_every: int, checkpoint_every: int,
+            cap: int | None = None) -> list[tuple[int, int, int]]:
+    """The frames after ``done`` in batches ``(first frame index, steps per block, frames)``.
+    A batch's frames are all series-only but its last, which is the only one that may be a
+    snapshot or checkpoint frame; so a run saving a snapshot every frame steps frame by
+    frame, and one saving series often and snapshots seldom computes up to ``cap`` series
+    (default ``BATCH_FRAMES``) series frames per dispatch and writes them with one flush."""
+    cap = BATCH_FRAMES if cap is None else cap
+    out, i = [], done + 1
+    while i <= len(blocks):
+        n, k = blocks[i - 1], 1
+        while (k < cap and i + k <= len(blocks) and blocks[i + k - 1] == n
+               and (i + k - 1) % snapshot_every and not (checkpoint_every and (i + k - 1) % checkpoint_every == 0)):
+            k += 1
+        out.append((i, n, k))
+        i += k
+    return out
 
 
 def _stopped(err: BaseException) -> str:

@@ -266,3 +266,36 @@ def test_a_run_that_cannot_fit_is_refused_and_a_long_one_warns(tmp_path, scene):
     with pytest.warns(LongRunWarning), pytest.raises(_Sentinel):
         pdjax.simulate(scene, t_end=9e8 * 0.05e-6, dt=0.05e-6, save_every=1e-3, progress=False,
                        execution=_NoStart(scene))
+
+
+def test_batches_end_at_snapshots_checkpoints_and_block_changes():
+    from pdjax.driver import batches
+    assert batches([4] * 6, 0, 1, 0) == [(i, 4, 1) for i in range(1, 7)]  # a snapshot every frame
+    assert batches([4] * 6, 0, 3, 0) == [(1, 4, 3), (4, 4, 3)]
+    assert batches([4] * 6 + [2], 0, 100, 0) == [(1, 4, 6), (7, 2, 1)]  # the short last block alone
+    assert batches([4] * 6, 0, 6, 2) == [(1, 4, 2), (3, 4, 2), (5, 4, 2)]
+    assert batches([4] * 6, 2, 4, 0) == [(3, 4, 2), (5, 4, 2)]  # resumed after frame 2
+    assert batches([4] * 200, 0, 1000, 0, cap=64)[:2] == [(1, 4, 64), (65, 4, 64)]
+
+
+def test_batched_series_frames_equal_frame_by_frame(tmp_path, scene):
+    """Series saved often and snapshots seldom: up to 64 series frames run in one compiled
+    program (``advance_series``) and are written with one flush.  The series, snapshots and
+    the file equal a run that dispatches every frame (a checkpoint every frame forces that)."""
+    kw = dict(t_end=100e-6, dt=0.05e-6, save_every=2e-6, snapshot_every=10, progress=False)
+    batched = pdjax.simulate(small_sen(f0=3e11, ramp_time=50e-6), out=str(tmp_path / "b.h5"), **kw)
+    single = pdjax.simulate(small_sen(f0=3e11, ramp_time=50e-6), out=str(tmp_path / "s.h5"), checkpoint_every=1,
+                            **kw)
+    assert batched.series["t"].shape == (51,) and batched.series["failed_bonds"][-1] > 0
+    for k in single.series:
+        if k != "energy_residual":
+            np.testing.assert_array_equal(batched.series[k], single.series[k], err_msg=k)
+    # the residual K + PD + fracture - W is summed in another fusion order inside the batch's
+    # program: equal to the round-off of that sum (a few ulps of its largest term)
+    s = single.series
+    scale = np.max(np.abs(s["kinetic_energy"]) + np.abs(s["strain_energy"]) + np.abs(s["external_work"]))
+    np.testing.assert_allclose(batched.series["energy_residual"], s["energy_residual"], rtol=0,
+                               atol=8 * np.finfo(float).eps * scale)
+    np.testing.assert_array_equal(batched.snapshots["u"], single.snapshots["u"])
+    back = pdjax.read_results(str(tmp_path / "b.h5"))
+    np.testing.assert_array_equal(back.series["crack_tips"], single.series["crack_tips"])

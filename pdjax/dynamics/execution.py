@@ -58,6 +58,20 @@ class Execution(abc.ABC):
     def advance(self, xs, dt, n_steps: int, snapshot: bool, fields: tuple):
         """``n_steps`` steps, then the frame: ``(xs, series, nodes)``."""
 
+    def advance_series(self, xs, dt, n_steps: int, n_frames: int, fields: tuple):
+        """``n_frames`` blocks of ``n_steps`` steps, a frame without snapshot after each:
+        ``(xs, frames)``, ``frames`` opaque until ``unstack``.  This default dispatches one
+        block at a time; an execution may compile them into one program."""
+        frames = []
+        for _ in range(n_frames):
+            xs, series, nodes = self.advance(xs, dt, n_steps, False, fields)
+            frames.append((series, nodes))
+        return xs, frames
+
+    def unstack(self, frames) -> list:
+        """The frames of ``advance_series`` as ``[(series, nodes), ...]``."""
+        return frames
+
     @abc.abstractmethod
     def gather(self, xs) -> State:
         """The global ``State`` of ``xs``."""
@@ -96,6 +110,15 @@ class LocalExecution(Execution):
         xs, frame = _advance(self.model, xs, dt, n_steps, snapshot, tuple(fields))
         return xs, frame, frame
 
+    def advance_series(self, xs, dt, n_steps, n_frames, fields):
+        """One compiled program for all ``n_frames`` blocks, the frames stacked on the device."""
+        return _advance_series(self.model, xs, dt, n_steps, n_frames)
+
+    def unstack(self, frames):
+        host = jax.device_get(frames)  # one transfer for the whole batch
+        n = len(host["t"])
+        return [({k: v[i] for k, v in host.items()},) * 2 for i in range(n)]
+
     def gather(self, xs):
         return xs
 
@@ -111,6 +134,12 @@ def _advance(model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
     frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, snapshot, fields)
     state, frames = rollout(model, state, dt, n_steps, 1, frame)
     return state, jax.tree_util.tree_map(lambda x: x[0], frames)
+
+
+@eqx.filter_jit
+def _advance_series(model, state, dt, n_steps: int, n_frames: int):
+    frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, False, ())
+    return rollout(model, state, dt, n_steps, n_frames, frame)
 
 
 #: The frame of the initial state, one compiled program (not one per operation).

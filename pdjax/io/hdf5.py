@@ -375,9 +375,11 @@ class ResultsWriter:
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = value
 
-    def append(self, row: dict, snapshot: dict | None = None, tips=None, tip_ids=None) -> None:
+    def append(self, row: dict, snapshot: dict | None = None, tips=None, tip_ids=None, flush: bool = True) -> None:
         """One frame: ``row`` of series values, an optional ``snapshot`` of node fields, the
-        crack ``tips`` ``(MAX_TIPS, 2)`` (NaN-padded) and their ids (-1-padded)."""
+        crack ``tips`` ``(MAX_TIPS, 2)`` (NaN-padded) and their ids (-1-padded).  ``flush``
+        makes it visible to readers (and safe from a kill) now; the driver flushes once per
+        batch of series frames."""
         for name in self.series:
             if name not in ("crack_tips", "crack_tip_ids"):
                 self._append(self.series[name], row[name])
@@ -388,7 +390,8 @@ class ResultsWriter:
             for name in self.snaps:
                 if name != "t":
                     self._append(self.snaps[name], snapshot[name])
-        self.file.flush()
+        if flush:
+            self.file.flush()
 
     def checkpoint(self, state, frame: int) -> None:
         """Store the stepper state (overwriting the previous checkpoint)."""

@@ -1,0 +1,76 @@
+"""The cost of a save, in steps: a frame of series only, and a frame with a snapshot.
+
+For the mirrored SEN in float32 at three sizes (about 1e4, 1e5 and 1e6 integrated nodes),
+each written to a results file:
+
+* ``step``: wall time per step of a run with one save at its end (the step alone);
+* ``series``: the extra wall time per save of the same run saving series every block of
+  ``BLOCK`` steps and a snapshot only at its end, in steps; with the series frames batched
+  (``driver.BATCH_FRAMES`` frames per compiled program, one flush per batch) and frame by
+  frame (``BATCH_FRAMES = 1``, the dispatch of pdjax 0.3);
+* ``snapshot``: the same with a snapshot (u, v, damage, softening, failed) at every save.
+
+Each configuration runs twice in this process and the second (compiled) run is timed.
+
+    python -m benchmarks.save_cost [--sizes 5e-3,1.25e-3,0.5e-3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+from .common import machine, write_result
+
+BLOCK = 4          # steps per save
+SAVES = 48         # saves of the saving runs
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", default="5e-3,1.25e-3,0.5e-3", help="horizons, m (m = 4)")
+    args = parser.parse_args(argv)
+    import pdjax
+    import pdjax.driver as driver
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for horizon in (float(x) for x in args.sizes.split(",")):
+            scene = pdjax.sen(horizon=horizon, precision="float32", symmetric=True)
+            dt = pdjax.driver.resolve_time_step(scene, "auto")
+            t_end = BLOCK * SAVES * dt
+
+            def timed(save_every, snapshot_every, batch):
+                driver.BATCH_FRAMES = batch
+                best = None
+                for attempt in range(2):
+                    out = os.path.join(tmp, f"r{attempt}.h5")
+                    t0 = time.perf_counter()
+                    pdjax.simulate(scene, t_end=t_end, dt=dt, save_every=save_every, out=out, overwrite=True,
+                                   snapshot_every=snapshot_every, progress=False, xdmf=False)
+                    best = time.perf_counter() - t0
+                return best
+
+            alone = timed(t_end, 1, 64)
+            step = alone / (BLOCK * SAVES)
+            row = {"horizon": horizon, "nodes": scene.n_nodes, "bonds": scene.meta["n_bonds"],
+                   "step_ms": 1e3 * step}
+            for name, snapshot_every, batch in (("series_batched", SAVES + 1, 64), ("series_per_frame", SAVES + 1, 1),
+                                               ("snapshot", 1, 64)):
+                wall = timed(BLOCK * dt, snapshot_every, batch)
+                row[f"{name}_steps"] = (wall - alone) / (SAVES - 1) / step
+            driver.BATCH_FRAMES = 64
+            rows.append(row)
+            print(f"eps = {horizon * 1e3:g} mm, {row['nodes']:,} nodes: step {row['step_ms']:.2f} ms; a save costs "
+                  f"{row['series_batched_steps']:.2f} steps (series, batched), {row['series_per_frame_steps']:.2f} "
+                  f"(series, frame by frame), {row['snapshot_steps']:.2f} (snapshot)", flush=True)
+    path = write_result("save_cost.json", {"machine": machine(), "block": BLOCK, "saves": SAVES, "rows": rows})
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
