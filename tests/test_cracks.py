@@ -68,7 +68,16 @@ def test_y_band_has_two_tips_at_the_arm_ends():
     assert len(found) == 2 and set(found.component.tolist()) == {0}
     for end in ends:
         assert np.min(np.linalg.norm(found.tips - np.asarray(end) * MM, axis=1)) <= 2 * H
-    assert np.all(found.lengths == pytest.approx(55 * MM, rel=0.08))
+    # lengths are octile geodesics (module docstring): the 30 mm stem along x1 is exact, the
+    # 25 mm arm at 30 degrees is cos 30 + (sqrt 2 - 1) sin 30 = 1.0731 times long, 56.83 mm
+    # in all (Euclidean: 55 mm); the tip is a band node within one cell of the arm's flat
+    # end, so the length is known to h = 1 mm (measured 56.38 mm).  And the path from the
+    # root (10, 0) mm to the tip node runs straight along the stem, then the arm, so the
+    # length is exactly the octile distance between them.
+    octile = lambda d: np.max(np.abs(d), axis=-1) + (np.sqrt(2) - 1) * np.min(np.abs(d), axis=-1)
+    arm_octile = 25 * (np.cos(np.radians(30)) + (np.sqrt(2) - 1) * np.sin(np.radians(30)))
+    np.testing.assert_allclose(found.lengths, (30 + arm_octile) * MM, rtol=0, atol=H)
+    np.testing.assert_allclose(found.lengths, octile(found.tips - np.array([10 * MM, 0.0])), rtol=1e-12)
 
 
 def test_two_separate_bands_give_one_tip_each_sorted_by_length():

@@ -296,9 +296,15 @@ def test_summarize_synthetic_study_with_a_missing_snapshot_and_an_incomplete_run
         # a steady 300 m/s on a tip quantised to h: within the bound of the window fit
         assert abs(r["V_max"] - 300.0) <= r["h"] * np.abs(dts).sum() / (dts**2).sum()
         assert 0 < r["V_max_over_c_R"] < 1
-        # the lattice E of the calibrated constants is the target: c_R ~ 955 m/s
+        # the lattice E of the calibrated constants is the target to the calibration's rtol
+        # (1e-10; measured 1.6e-15), and a bond-based lattice has nu = 1/4.  c_R then has the
+        # closed form of a Poisson solid, c_s sqrt(2 - 2/sqrt(3)) with c_s^2 = E / (2 (1 + nu) rho)
+        # = 955.470 m/s (not the root solve the code uses), to half E's error: rel 1e-10.
         assert r["E_source"] == "lattice virtual test"
-        assert r["c_R"] == pytest.approx(H.rayleigh_speed(3.24e9, 1200.0)["c_R"], rel=0.02)
+        assert r["E_eff"] == pytest.approx(3.24e9, rel=1e-10)
+        assert r["nu_eff"] == pytest.approx(0.25, rel=1e-10)
+        c_R = math.sqrt(3.24e9 / (2 * 1.25 * 1200.0)) * math.sqrt(2 - 2 / math.sqrt(3))
+        assert r["c_R"] == pytest.approx(c_R, rel=1e-10)
         for a in r["at"].values():
             assert a["thickness_over_eps"] == pytest.approx(1.5, rel=1e-9)
             assert a["band_fraction"] == 1.0 and a["opening_fraction"] == 1.0

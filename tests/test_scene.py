@@ -82,9 +82,15 @@ def test_bad_scene_input_raises(kwargs, match):
 def test_presets():
     cal = small_sen()
     pap = small_sen(preset="paper")
-    assert float(pap.material.c) == pytest.approx(392.7)
-    assert float(pap.material.beta) == pytest.approx(1.3201e7)
-    assert float(cal.material.beta) == pytest.approx(float(pap.material.beta) / 2, rel=0.05)
+    assert float(pap.material.c) == 392.7  # the published constants, as printed
+    assert float(pap.material.beta) == 1.3201e7
+    # the calibrated preset is the lattice fit (pdjax.calibrate, rtol 1e-10 on E and Gc; E is
+    # proportional to c beta, Gc to c, so c and beta are known to ~2e-10) at m = 4, the same at
+    # every horizon.  Against the closed forms c0 = pi Gc / (4 M) = 392.70 (the paper's c) and
+    # beta0 = 6.6005e6 (half the paper's): c / c0 = 1.0491 makes up the lattice's Gc deficit
+    # (4.7%), c beta / (c0 beta0) = 1.0247 its E deficit (2.4%).
+    assert float(cal.material.c) == pytest.approx(411.9644361969724, rel=1e-9)
+    assert float(cal.material.beta) == pytest.approx(6447422.067487023, rel=1e-9)
     assert float(small_sen(c=100.0).material.c) == 100.0
 
 

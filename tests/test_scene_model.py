@@ -23,7 +23,7 @@ def plate(loads=(), holes=(), cracks=(), mirror=None, failure=False, probes=(), 
     """A small glass-like plate (h = 1 mm, 40 x 40 cells)."""
     return SceneSpec(horizon=4e-3, m=4, body=Body(0.04, height, (0.0, -height / 2), holes, cracks),
                      material=MaterialSpec(7.2e10, 4.0, 2440.0, failure=failure, no_fail=no_fail),
-                     run=Run(2e-6), loads=tuple(loads), symmetry=Symmetry(mirror), probes=tuple(probes),
+                     run=Run(2e-6, save_every=1e-6), loads=tuple(loads), symmetry=Symmetry(mirror), probes=tuple(probes),
                      layout=layout, **kw)
 
 
@@ -136,13 +136,19 @@ def test_prescribed_velocity_moves_its_region_and_balances_energy():
     E = np.asarray(frames["kinetic_energy"] + frames["strain_energy"])
     K0 = 0.5 * 2440.0 * 2.0**2 * driven.sum() * 1e-6  # the strip starts at its speed
     assert W[-1] > 0.1 * K0
-    # the balance K + PD - K0 = W holds to the scheme's order: the residual falls with dt
+    # the balance K + PD - K0 = W holds to the scheme's order, second: halving dt divides the
+    # residual by 4.  Measured: 1.90e-2 of W at dt = 0.3 x the limit, ratios 0.2446 (0.3 ->
+    # 0.15) and 0.2487 (0.15 -> 0.075), the gap to 1/4 itself shrinking ~4x (the O(dt^4)
+    # term); 0.25 +- 0.01 holds the measured ratio with a 2x margin on its gap, and a
+    # first-order term (ratio 0.5) or one that does not shrink (ratio 1) fails.  The residual
+    # is almost constant in time (the strip's impulsive start); its bound is the measured
+    # value plus 10%.
     coarse = np.abs(E - K0 - W).max()
     _, fine = _driven_strip(0.15)
     fine_res = np.abs(np.asarray(fine["kinetic_energy"] + fine["strain_energy"]) - K0
                       - np.asarray(fine["external_work"])).max()
-    assert coarse < 0.05 * W[-1]
-    assert fine_res < 0.6 * coarse
+    assert coarse < 0.021 * W[-1]
+    assert fine_res / coarse == pytest.approx(0.25, abs=0.01)
 
 
 def test_clamped_edge_with_an_initial_velocity_conserves_energy():

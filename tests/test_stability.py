@@ -1,5 +1,7 @@
 """Stability of the explicit scheme: estimates of the critical dt against blow-up."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,7 +46,13 @@ def test_power_estimate_is_the_empirical_limit(failure):
 
 
 def test_blow_up_stops_the_run_with_a_message():
-    """A dt past the limit (forced past the input check) ends in SimulationError, not NaN output."""
+    """A dt past the limit (forced past the input check) ends in SimulationError, not NaN output.
+
+    It is the energy guard that fires, at the first saved frame (step 100): at 1.2 x the
+    limit the unstable mode multiplies K + PD by far more than the budget of 2 x the work
+    within 100 steps (measured: 203 J/m against 2.2 J/m put in), while the state cannot
+    become NaN at all: the cohesive bond force is bounded (it vanishes past the inflection),
+    so |u| grows at most like t^2 under the finite load.  The NaN guard is the next test's."""
     import sys
     scene, _ = noisy_plate()
     sim = sys.modules["pdjax.driver"]
@@ -52,8 +60,30 @@ def test_blow_up_stops_the_run_with_a_message():
     original = sim.resolve_time_step
     sim.resolve_time_step = lambda scene, dt, *args, **kw: dt
     try:
-        with pytest.raises(pdjax.SimulationError, match="blow-up|NaN"):
+        with pytest.raises(pdjax.SimulationError) as err:
             pdjax.simulate(scene.with_parameters(f0=1e10), t_end=2000 * 1.2 * limit, dt=1.2 * limit,
                            save_every=100 * 1.2 * limit, progress=False)
     finally:
         sim.resolve_time_step = original
+    m = re.fullmatch(r"energy blow-up at step 100 \(t = ([\d.]+) us\): K \+ PD \+ fracture = ([\d.e+-]+) J/m "
+                     r"exceeds 2.0 x the energy put in \(([\d.e+-]+) J/m\)", str(err.value))
+    assert m, str(err.value)
+    t_us, total, put_in = map(float, m.groups())
+    assert t_us == pytest.approx(100 * 1.2 * limit * 1e6, abs=1e-4)  # printed to 4 decimals
+    assert total > 2 * put_in > 0
+
+
+def test_non_finite_state_stops_the_run_at_its_first_step():
+    """A NaN in the initial velocity of one node: u = u + dt v is NaN after one step, so the
+    NaN guard names step 1 (the block is replayed step by step to find it), before the energy
+    guard sees the frame; the frames up to t = 0 are kept."""
+    scene, _ = noisy_plate()
+    v0 = np.zeros((scene.n_nodes, 2))
+    v0[17, 0] = np.nan
+    state = initial_state(scene.model, v0=v0)
+    dt = 0.4 * pdjax.critical_time_step(scene.model)
+    with pytest.raises(pdjax.SimulationError) as err:
+        # 100 steps a frame, as above: the same compiled block
+        pdjax.simulate(scene, t_end=100 * dt, dt=dt, save_every=100 * dt, state=state, progress=False)
+    assert str(err.value) == (f"the state became NaN/Inf at step 1 (t = {dt * 1e6:.4f} us); "
+                              f"frames up to t = 0.0000 us are saved")
