@@ -231,6 +231,20 @@ def test_table_is_a_cache_of_the_fit():
     check_table([(4.0, "normalized"), (4.0, "paper")])
 
 
+def test_every_table_entry_gives_the_targets_on_its_lattice():
+    """The fit a table entry caches is the unique (c, beta) whose virtual tests return the
+    targets (E_lattice = f_E c beta, Gc_lattice = f_G c: one root), so an entry is right iff
+    its constants give E and Gc on its lattice to the fit's rtol, 1e-10 (measured: 2e-14).
+    The virtual tests at every m cost one compile each (about 1 s), the fits (the slow test
+    below) a few seconds each.  And a pair potential has nu = 1/4 (Cauchy relation)."""
+    for (m, influence), (c_unit, beta_unit) in sorted(calibration._TABLE.items()):
+        c, beta = c_unit * GC0, beta_unit * E0 / GC0
+        mod = vt.measure(c, beta, 1e-3, m, influence)
+        assert mod["E"] == pytest.approx(E0, rel=1e-10), (m, influence)
+        assert mod["Gc"] == pytest.approx(GC0, rel=1e-10), (m, influence)
+        assert mod["nu"] == pytest.approx(0.25, abs=1e-12), (m, influence)
+
+
 @pytest.mark.slow
 def test_whole_table_is_a_cache_of_the_fit():
     check_table(sorted(calibration._TABLE))

@@ -1,0 +1,128 @@
+"""The shipped reduced study (benchmarks/data/study: the default study at eps = 2.5, 1.25 and
+0.625 mm, every series and the 460 / 520 us snapshots) read back into the README's tables,
+and ``reduce_study`` itself.  No simulation: the files' series and snapshots only."""
+
+import glob
+import os
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from pdjax.analysis import hypotheses as H
+from pdjax.analysis.energy_release import kinetic_relation
+from pdjax.analysis.study import reduce_study
+
+STUDY = os.path.join(os.path.dirname(__file__), os.pardir, "benchmarks", "data", "study")
+HORIZONS_MM = ("2.5", "1.25", "0.625")
+
+
+def study_file(eps_mm: str) -> str:
+    return os.path.join(STUDY, f"sen_eps{eps_mm}mm.h5")
+
+
+def printed(x: float, digits: int) -> str:
+    return f"{x:.{digits}f}"
+
+
+@pytest.fixture(scope="module")
+def kinetic():
+    return [kinetic_relation(study_file(e)) for e in HORIZONS_MM]
+
+
+def test_shipped_study_gives_the_readme_kinetic_relation(kinetic):
+    """README "The study" and docs/sen.md (benchmarks/results/study_auto/table.md, made from
+    the full files): G_box/Gc (3 eps box) 1.087 / 0.971 / 0.934 (+- 0.185 / 0.196 / 0.186),
+    dD/dl / Gc 1.018 / 1.007 / 1.002, V/c_R 0.327 / 0.311 / 0.305, over the propagation
+    windows 320-520 / 310-540 / 310-560 us, Gc of the lattice 500.0 J/m^2.  The reduced files
+    keep every series, so each number is reproduced to the digits printed (the rounding of
+    the value computed here equals the printed one)."""
+    expected = {  # eps: window (us), saves, G_box mean, std, 2 / 4 eps boxes, V/c_R, dD/dl
+        "2.5": ((320, 520), 21, "1.087", "0.185", "0.924", "0.991", "0.327", "1.018"),
+        "1.25": ((310, 540), 24, "0.971", "0.196", "0.929", "0.951", "0.311", "1.007"),
+        "0.625": ((310, 560), 24, "0.934", "0.186", "0.844", "0.924", "0.305", "1.002"),
+    }
+    for eps, r in zip(HORIZONS_MM, kinetic):
+        window, n, g, g_std, g2, g4, v, dd = expected[eps]
+        assert r["horizon"] == pytest.approx(float(eps) * 1e-3, rel=1e-12)
+        assert r["m"] == 4 and r["preset"] == "calibrated"
+        assert [round(x) for x in r["window_us"]] == list(window)
+        assert r["G_box_over_Gc"]["n"] == n
+        got = (r["G_box_over_Gc"]["mean"], r["G_box_over_Gc"]["std"], r["G_box2_over_Gc"]["mean"],
+               r["G_box4_over_Gc"]["mean"], r["V_over_c_R"]["mean"], r["softened_energy_per_extension_over_Gc"])
+        assert [printed(x, 3) for x in got] == [g, g_std, g2, g4, v, dd], eps
+        # the lattice's Gc is the target 500 J/m^2: the calibrated constants, stored in float32
+        # (rounding 3e-8), at k = 10 (exp(-50) below full separation)
+        assert r["Gc_lattice"] == pytest.approx(500.0, rel=1e-7)
+    # the excess of dD/dl over Gc shrinks by 2.5 to 3.5 per halving of eps (docs/sen.md)
+    excess = [r["softened_energy_per_extension_over_Gc"] - 1 for r in kinetic]
+    ratios = [excess[0] / excess[1], excess[1] / excess[2]]
+    assert all(2.3 < q < 3.6 for q in ratios), ratios
+
+
+def test_shipped_study_gives_the_readme_hypotheses():
+    """README's table: tip at 460 / 520 us 69.7 / 92.2, 66.7 / 89.2, 64.9 / 87.4 mm,
+    V_max/c_R 0.43 / 0.41 / 0.41 (V_max 406 / 394 / 391 m/s), SZ thickness / eps 1.51 / 1.50 / 1.50 (at 460 us), crack
+    start 285 us at every horizon.  A tip is a node coordinate, (i + 1/2) h with h = eps / 4,
+    so it is checked exactly (to the float32 of the file): 111.5, 147.5 h at 2.5 mm; 213.5,
+    285.5 h at 1.25 mm; 415.5, 559.5 h at 0.625 mm."""
+    s = H.summarize([study_file(e) for e in HORIZONS_MM])
+    cells = {"2.5": (111.5, 147.5), "1.25": (213.5, 285.5), "0.625": (415.5, 559.5)}
+    readme = {"2.5": ("69.7", "92.2", "0.43", "1.51"), "1.25": ("66.7", "89.2", "0.41", "1.50"),
+              "0.625": ("64.9", "87.4", "0.41", "1.50")}
+    speeds = {"2.5": ("406", 450), "1.25": ("394", 460), "0.625": ("391", 450)}
+    assert [r["horizon"] for r in s["runs"]] == pytest.approx([2.5e-3, 1.25e-3, 0.625e-3], rel=1e-12)
+    for eps, r in zip(HORIZONS_MM, s["runs"]):
+        h = float(eps) * 1e-3 / 4
+        assert r["complete"]
+        tips = (r["at"]["460us"]["tip"], r["at"]["520us"]["tip"])
+        np.testing.assert_allclose(tips, np.array(cells[eps]) * h, rtol=0, atol=1e-8)  # float32 of 0.09 m: 7e-9
+        got = (printed(tips[0] * 1e3, 1), printed(tips[1] * 1e3, 1), printed(r["V_max_over_c_R"], 2),
+               printed(r["at"]["460us"]["thickness_over_eps"], 2))
+        assert got == readme[eps]
+        assert r["initiation_time"] == pytest.approx(285e-6, abs=5e-7)  # printed to the microsecond
+        # hypotheses.format_table's V_max (m/s) [t, us]: 406 [450], 394 [460], 391 [450]
+        assert (printed(r["V_max"], 0), round(r["t_V_max"] * 1e6)) == speeds[eps]
+    for pair in s["pairs"]:  # nested softening zones, the larger horizon's tip ahead at every save
+        assert pair["tip_ahead"]["fraction"] == 1.0
+        assert all(n["fraction"] == 1.0 for n in pair["nesting"].values())
+
+
+def test_reduce_study_keeps_every_series_and_the_nearest_snapshot_to_10_nm(tmp_path):
+    """``reduce_study`` on a copy of the 2.5 mm file whose displacements are moved off the
+    10 nm grid by up to 40 nm: every attribute (but ``reduced_from_snapshots``, the source's
+    snapshot count) and series is copied exactly, the snapshot nearest 470 us (460 us) alone
+    is kept, ``softening`` exactly, ``u`` to the scale-offset quantum of 1e-8 m, and ``v``
+    (asked for, absent from the source) is not written.  HDF5's D-scaling rounds to that
+    quantum, but about the rounded minimum, so the largest error is a whole quantum, not
+    half (measured 9.96e-9 m on 2e5 random float64 values); the error of a typical value is
+    that of rounding, uniform on +-5e-9 m: its median 2.5e-9 m (76,800 values: 2% holds it
+    with a margin of 5 standard errors)."""
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    src.mkdir()
+    path = src / "sen_eps2.5mm.h5"
+    shutil.copy(study_file("2.5"), path)
+    with h5py.File(path, "r+") as f:
+        u = f["snapshots/u"][...]
+        noise = np.random.default_rng(5).uniform(-4e-8, 4e-8, u.shape)
+        del f["snapshots/u"]
+        f["snapshots/u"] = (u + noise).astype(u.dtype)
+    (out,) = reduce_study(str(src), str(dst), times=(470e-6,), fields=("u", "softening", "v"))
+    assert os.path.basename(out) == "sen_eps2.5mm.h5" and os.path.dirname(out) == str(dst)
+    with h5py.File(path, "r") as a, h5py.File(out, "r") as b:
+        assert b.attrs["reduced_from_snapshots"] == 2
+        assert set(b.attrs) == set(a.attrs)  # the source is itself reduced: it has the key too
+        for k, v in a.attrs.items():
+            if k != "reduced_from_snapshots":
+                np.testing.assert_array_equal(b.attrs[k], v, err_msg=k)
+        assert set(b["series"]) == set(a["series"]) and set(b["mesh"]) == set(a["mesh"])
+        for group in ("series", "mesh"):
+            for k in a[group]:
+                np.testing.assert_array_equal(b[group][k][...], a[group][k][...], err_msg=k)
+        np.testing.assert_array_equal(b["snapshots/t"][...], [a["snapshots/t"][0]])
+        assert set(b["snapshots"]) == {"t", "u", "softening"}
+        np.testing.assert_array_equal(b["snapshots/softening"][...], a["snapshots/softening"][:1])
+        err = np.abs(b["snapshots/u"][0].astype(float) - a["snapshots/u"][0].astype(float))
+        assert err.max() < 1e-8  # kept to 10 nm, as documented
+        assert np.median(err) == pytest.approx(2.5e-9, rel=0.02)  # rounding: uniform on +-5e-9
