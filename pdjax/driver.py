@@ -95,7 +95,7 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     if (checkpoint_every or resume) and not execution.resumable:
         raise ValueError("checkpoints and resume are not available in multi-process runs yet")
     n_total, per_save, blocks = save_blocks(t_end, dt, save_every)
-    n_snapshots = 1 + len(blocks) // snapshot_every
+    n_snapshots = 2 + len(blocks) // snapshot_every
     snap = snapshot_bytes(len(execution.positions), fields, scene.meta.get("precision", "float64"))
     # on disk: the snapshots, and their grid-shaped copies in the XDMF companion (the whole
     # body of a mirrored run)
@@ -211,7 +211,8 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
 
         pending = None
         for first, n, k in batches(blocks, done, snapshot_every, checkpoint_every):
-            start, snapshot = xs, (first + k - 1) % snapshot_every == 0
+            # a snapshot every snapshot_every frames, and at the end of the run
+            start, snapshot = xs, (first + k - 1) % snapshot_every == 0 or first + k - 1 == len(blocks)
             try:  # k - 1 frames of series in one program, then the batch's last frame
                 ys, batch = execution.advance_series(xs, dt_arr, n, k - 1, fields) if k > 1 else (xs, None)
                 ys, series, nodes = execution.advance(ys, dt_arr, n, snapshot, fields)

@@ -253,6 +253,7 @@ def run_toml(block: Block, folder: Path) -> None:
 RUNNABLE = [doc for doc in DOCS if any(b.lang in RUN and b.skip_reason is None for b in blocks(doc))]
 
 
+@pytest.mark.readme
 @pytest.mark.parametrize("doc", RUNNABLE, ids=[str(d.relative_to(ROOT)) for d in RUNNABLE])
 def test_code_blocks_run_as_written(doc, tmp_path, capsys):
     folder = tmp_path / "user"
@@ -336,7 +337,8 @@ def test_setup_commands_match_the_project():
     assert "pytest" in test_extra
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert setup[1] in ci, ".ci/run must run the README's test command"
-    assert [line for line in ci if line][-1] == setup[1], ".ci/run must end with the README's test command"
+    after = [line for line in ci[ci.index(setup[1]) + 1:] if line and not line.startswith("#")]
+    assert after == [".venv/bin/pytest -m readme"], ".ci/run runs the README's test command, then these blocks"
     assert "Python 3.11" in (ROOT / "README.md").read_text()
     assert admits(project["requires-python"], (3, 11)), project["requires-python"]
     declared = {re.split(r"[<>=!~ \[;]", r)[0].lower() for r in project["dependencies"]}
