@@ -126,3 +126,78 @@ def test_reduce_study_keeps_every_series_and_the_nearest_snapshot_to_10_nm(tmp_p
         err = np.abs(b["snapshots/u"][0].astype(float) - a["snapshots/u"][0].astype(float))
         assert err.max() < 1e-8  # kept to 10 nm, as documented
         assert np.median(err) == pytest.approx(2.5e-9, rel=0.02)  # rounding: uniform on +-5e-9
+
+
+def test_strain_conditions_of_the_shipped_study_and_of_an_opening_jump(tmp_path):
+    """``strains.strain_conditions`` (hypotheses 1 to 3 from the bond strains).
+
+    On the shipped 2.5 mm file at 460 us: benchmarks/results/study_auto/table.md's row (made
+    from the full file).  The reduced u is kept to 10 nm, which moves a bond strain by at most
+    2e-8 / (h = 0.625 mm) = 3e-5: the fractions of softened bonds are the full file's to their
+    4 printed digits; the mean strains are known to the bound in the comment below.
+
+    On a copy whose 460 us snapshot is a pure opening jump (u = (0, delta/2) on the
+    mirrored upper half: an opening delta across x2 = 0 and no strain anywhere else), a zone
+    SZ of rows 0 and 1 over 25 < x1 < 60 mm and F = its row 0, the closed forms:
+
+    * delta = 1 mm: every crossing bond has S = delta |d2| / (|d|^2 h) >= 0.1 >> S_c, every
+      same-side bond S = 0, so all four hypothesis-1 fractions are exactly 1;
+    * hypothesis 2: |F & SZ| / |SZ| = |F| / |SZ| = 1/2 (two rows of equal length);
+    * hypothesis 3: every first-row node between l0 + eps and the tip - eps sees the same
+      crossing bonds, so min = mean, and the continuum's mean strain at height a = h/2 over
+      the jump is s = delta / (pi eps^3) int_a^eps 24 (1 - r/eps) sqrt(r^2 - a^2) dr =
+      3.5735 delta / (pi eps) at m = 4 (a = eps/8).  The lattice's sum (partial areas) is
+      0.45% above it: 1% is the quadrature error of an m = 4 lattice, well inside the lattice
+      errors of E (2.4%) and Gc (4.7%) of the virtual tests; u2 > 0 on the line: away 1;
+    * delta = 20 nm (two quanta of the file's u): S <= 3.2e-5 < S_c, no crossing bond
+      softens (fraction 0), and s is linear in delta (float32 strains: rel 1e-5).
+    """
+    import math
+
+    from pdjax.analysis.strains import strain_conditions
+
+    c = strain_conditions(study_file("2.5"), 460e-6)
+    row = {"crossing_softened": 0.9714, "same_side_elastic": 0.9954, "crossing_softened_behind": 0.9992,
+           "same_side_elastic_behind": 0.9979, "failed_in_sz": 0.8805, "away_fraction": 1.0}
+    assert c["t_used"] == pytest.approx(460e-6, abs=3e-11)  # the float32 of 460 us: +1.0e-11
+    assert {k: float(f"{c[k]:.4g}") for k in row} == row
+    # the mean strain s = sum_j w_j S_j moves by at most 2e-8 sum_j w_j / r_j = 2e-8 x 4 / eps
+    # (the continuum's (1/(eps^3 pi)) int J dA = 4 / eps) = 3.2e-5 when u moves by 1e-8: the
+    # printed digits of the full file (half a unit of the last) widened by that
+    ds = 2e-8 * 4 / 2.5e-3
+    for key, value, unit in (("mean_strain_min", 0.03099, 1e-5), ("mean_strain_mean", 0.1029, 1e-4),
+                             ("alpha_min", 7.749e-05, 1e-8), ("alpha_mean", 0.0002572, 1e-7)):
+        scale = 2.5e-3 if key.startswith("alpha") else 1.0
+        assert c[key] == pytest.approx(value, abs=unit / 2 + scale * ds), key
+
+    path = tmp_path / "sen_eps2.5mm.h5"
+    shutil.copy(study_file("2.5"), path)
+    eps = 2.5e-3
+    h = eps / 4
+    a = 1 / 8  # the first row's height over eps
+    F = lambda r: 24 * (0.5 * (r * math.sqrt(r * r - a * a) - a * a * math.log(r + math.sqrt(r * r - a * a)))
+                        - (r * r - a * a) ** 1.5 / 3)
+    got = {}
+    for delta in (1e-3, 2e-8):
+        with h5py.File(path, "r+") as f:
+            x = f["mesh/positions"][...]
+            row_of = np.round(x[:, 1] / h - 0.5).astype(int)
+            sz = (row_of <= 1) & (x[:, 0] > 0.025) & (x[:, 0] < 0.06)
+            u = np.zeros_like(x)
+            u[:, 1] = delta / 2
+            f["snapshots/u"][0] = u
+            f["snapshots/softening"][0] = sz
+            f["snapshots/failed"][0] = sz & (row_of == 0)
+        got[delta] = g = strain_conditions(path, 460e-6)
+        assert g["failed_in_sz"] == g["failed_over_sz"] == 0.5
+        assert g["same_side_elastic"] == g["same_side_elastic_behind"] == 1.0
+        assert g["away_fraction"] == 1.0
+        assert g["mean_strain_min"] == pytest.approx(g["mean_strain_mean"], rel=1e-6)
+        assert g["alpha_mean"] == pytest.approx(eps * g["mean_strain_mean"], rel=1e-12)
+        # the first-row SZ nodes (i + 1/2) h from l0 + eps = 27.5 mm to 60 mm (before tip - eps)
+        assert g["n_line"] == round((0.06 - 0.0275) / h) == 52
+    big, small = got[1e-3], got[2e-8]
+    assert big["crossing_softened"] == big["crossing_softened_behind"] == 1.0
+    assert small["crossing_softened"] == small["crossing_softened_behind"] == 0.0
+    assert big["mean_strain_mean"] == pytest.approx(1e-3 / (math.pi * eps) * (F(1) - F(a)), rel=0.01)
+    assert small["mean_strain_mean"] / big["mean_strain_mean"] == pytest.approx(2e-5, rel=1e-5)
