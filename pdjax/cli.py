@@ -37,6 +37,9 @@ def _output_arguments(p) -> None:
     g.add_argument("--checkpoint-every", type=int, default=None, metavar="N",
                    help="store the stepper state in OUT every N saves, for --resume (default: at every "
                         "snapshot; 0: never)")
+    g.add_argument("--no-xdmf", action="store_true",
+                   help="do not write OUT's .xdmf and .xdmf.h5 for ParaView (they cost seconds to minutes "
+                        "at fine horizons; pdjax.io.xdmf.write_xdmf(OUT) writes them later)")
     g.add_argument("--allow-large", action="store_true",
                    help="run a scene or a run past this machine's memory, disk or an hour (default: refused)")
 
@@ -228,7 +231,7 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
     result = pdjax.simulate(scene, t_end=run.t_end, dt=run.dt, save_every=run.save_every, out=out,
                             snapshot_every=run.snapshot_every, progress=not args.quiet, fields=run.fields,
                             devices=_mesh_devices(args), overwrite=args.overwrite, resume=args.resume,
-                            allow_large=args.allow_large,
+                            allow_large=args.allow_large, xdmf=not args.no_xdmf,
                             checkpoint_every=0 if distributed else (
                                 run.snapshot_every if args.checkpoint_every is None else args.checkpoint_every))
     if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.parts)
@@ -250,7 +253,7 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
     where = (f"crack tip {s['crack_tip'][-1] * 1e3:.2f} mm" if "crack_tip" in s
              else f"longest crack {s['crack_length'][-1] * 1e3:.2f} mm, {_tip_count(scene, s['crack_tips'][-1])} tips")
     print(f"done in {time.perf_counter() - t0:.1f} s: {int(s['step'][-1])} steps, {where} at "
-          f"t = {s['t'][-1] * 1e6:.1f} us; wrote {out}, {os.path.splitext(out)[0]}.xdmf"
+          f"t = {s['t'][-1] * 1e6:.1f} us; wrote {out}" + ("" if args.no_xdmf else f", {os.path.splitext(out)[0]}.xdmf")
           + ("" if args.no_plot else f" and {png}"))
     return 0
 

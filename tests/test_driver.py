@@ -86,7 +86,8 @@ def test_one_loop_runs_both_executions():
     from pdjax.parallel.execution import ShardExecution
     assert issubclass(LocalExecution, Execution) and issubclass(ShardExecution, Execution)
     source = (PACKAGE / "driver.py").read_text()
-    assert source.count("for index, n in enumerate(blocks") == 1
+    assert source.count("for first, n, k in batches(") == 1
+    assert "batches(" not in (PACKAGE / "parallel" / "execution.py").read_text()
     assert not (PACKAGE / "parallel" / "run.py").exists()
 
 
