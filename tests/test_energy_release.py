@@ -1,5 +1,6 @@
 """The nonlocal energy flux of a box, the running-crack LEFM functions and the opening fit."""
 
+import json
 import math
 
 import jax.numpy as jnp
@@ -176,3 +177,97 @@ def test_band_of_rows_gives_the_whole_grid_balance(scenes):
         for key in ("flux", "power", "elastic_rate", "softened_rate", "convective"):
             np.testing.assert_allclose(np.asarray(part[key]), np.asarray(whole[key]), rtol=1e-9,
                                        atol=1e-12 * float(np.abs(np.asarray(whole[key])).max()))
+
+
+def synthetic_results_file(path, scene, t, tip, snapshots):
+    """A results file as the driver writes it (attributes, mesh, series ``t`` and
+    ``crack_tip``, snapshots ``t``, ``u``, ``v``, ``softening``), without a run."""
+    import h5py
+
+    from pdjax.io.hdf5 import _attr
+
+    with h5py.File(path, "w") as f:
+        for k, v in {**scene.attrs(), "fields": "u,v,softening", "status": "complete"}.items():
+            f.attrs[k] = _attr(v)
+        f["mesh/positions"] = np.asarray(scene.positions, np.float64)
+        f["mesh/volumes"] = np.asarray(scene.volumes, np.float64)
+        f["series/t"], f["series/crack_tip"] = np.asarray(t, float), np.asarray(tip, float)
+        f["snapshots/t"] = np.array([s[0] for s in snapshots])
+        for name, k in (("u", 1), ("v", 2)):
+            f[f"snapshots/{name}"] = np.stack([s[k] for s in snapshots]).astype(np.float32)
+        f["snapshots/softening"] = np.zeros((len(snapshots), scene.n_nodes), bool)
+
+
+def test_release_rates_of_a_rigid_translation_and_of_a_square_root_opening(tmp_path):
+    """``release_rates`` and ``scene_of`` on a file of a float32 mirrored SEN (eps = 10 mm,
+    m = 2: h = 5 mm, 600 nodes) with a tip running at 300 m/s from 300 us, on node columns.
+
+    * ``scene_of(attrs)`` rebuilds the scene: the same positions, volumes, constants, loads
+      and every other attribute, exactly;
+    * 460 us, a rigid translation (u1 = 30 um, v1 = 2 m/s): no bond is strained, no body
+      force acts near the tip, and the kinetic energy density is uniform, so every box gets
+      G = (F_B + P_B)/V + Q_B = 0 (Galilean invariance).  The bound is the float32 round-off
+      of the box content (<= 1e-7 of ~1 J/m) over the central difference's 2h = 10 mm; one
+      node column counted once more in the box moved by +h than in the one moved by -h (the
+      box edges lie on node columns) would give 0.5 J/m / 10 mm = 50 J/m^2;
+    * 520 us, an opening delta = A sqrt(x0 - x1) (u2 = delta/2 on the upper half), v = 0:
+      the fit of every window recovers A and x0 (``cod_tip``) to float32 rounding (1e-6),
+      and G_cod = (1 - nu^2)/E A_I(V) K_I(A, V)^2 (``model.lefm``, tested against Freund
+      above) with the lattice's E, nu and the save's speed;
+    * saves without a snapshot, or before the tip moves, are NaN; ``tip_speed`` is the 40 us
+      least-squares speed of the tip series.
+    """
+    import pdjax
+    from pdjax.analysis.energy_release import release_rates, scene_of
+    from pdjax.analysis.hypotheses import SPEED_WINDOW, crack_speed, effective_young
+
+    scene = pdjax.sen(horizon=0.01, m=2, symmetric=True, precision="float32")
+    h, l0 = 5e-3, 0.025
+    t = np.arange(57) * 10e-6
+    tip = np.where(t < 300e-6, l0, (np.floor((l0 + 300.0 * (t - 300e-6)) / h) + 0.5) * h)
+    x = scene.positions
+    rigid_u, rigid_v = np.zeros_like(x), np.zeros_like(x)
+    rigid_u[:, 0], rigid_v[:, 0] = 30e-6, 2.0
+    A, x0 = 0.01, tip[52] + 1e-3
+    opening = np.zeros_like(x)
+    opening[:, 1] = 0.5 * A * np.sqrt(np.maximum(x0 - x[:, 0], 0.0))
+    path = tmp_path / "run.h5"
+    synthetic_results_file(path, scene, t, tip, [(460e-6, rigid_u, rigid_v), (520e-6, opening, np.zeros_like(x))])
+
+    import h5py
+    with h5py.File(path, "r") as f:
+        attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+    again = scene_of(attrs)
+    np.testing.assert_array_equal(again.positions, scene.positions)
+    np.testing.assert_array_equal(again.volumes, scene.volumes)
+    # c, beta, rho, k, load values, f0, sizes ... equal; the spec equal as JSON (its m reads
+    # back as 2.0, written 2); sen()'s own notch / notch_length are not in the spec (the
+    # crack line's origin is), and the analyses read them from the file's attributes
+    a, b = scene.attrs(), again.attrs()
+    assert json.loads(a.pop("spec")) == json.loads(b.pop("spec"))
+    assert (a.pop("notch"), a.pop("notch_length")) == (attrs["notch"], attrs["notch_length"]) == ("slit", l0)
+    assert b == a
+    assert again.model.kernel == scene.model.kernel and again.n_nodes == scene.n_nodes == 600
+
+    r = release_rates(path, scene=again)
+    E, nu, _ = effective_young(attrs)
+    tc, Vc = crack_speed(t, tip, SPEED_WINDOW)
+    V = np.full(len(t), np.nan)
+    V[[int(np.argmin(np.abs(t - s))) for s in tc]] = Vc
+    np.testing.assert_array_equal(r["tip_speed"], V)
+    saved = np.isin(np.arange(len(t)), [46, 52])
+    assert np.all(np.isnan(r["energy_release_rate_boxes"][~saved]))
+    assert np.all(np.isnan(r["energy_release_rate_cod_windows"][~saved]))
+    # rigid translation: nothing released, in any box
+    np.testing.assert_allclose(r["energy_release_rate_boxes"][46], 0.0, atol=1e-4)
+    np.testing.assert_allclose(r["convective_flux"][46], 0.0, atol=1e-4)
+    assert np.all(r["energy_flux"][46] == 0.0) and r["softened_energy"][46] == 0.0
+    assert np.all(np.isnan(r["energy_release_rate_cod_windows"][46]))  # no opening to fit
+    # square-root opening: the fit is exact
+    assert r["cod_tip"][52] == pytest.approx(x0, rel=1e-6)
+    K = lefm.stress_intensity_from_opening(A, V[52], E, float(attrs["rho"]), nu)
+    np.testing.assert_allclose(r["stress_intensity_cod_windows"][52], K, rtol=1e-6)
+    G = lefm.energy_release_rate(K, V[52], E, float(attrs["rho"]), nu)
+    np.testing.assert_allclose(r["energy_release_rate_cod_windows"][52], G, rtol=2e-6)
+    assert r["energy_release_rate_cod"][52] == r["energy_release_rate_cod_windows"][52, 1]
+    assert r["attrs"]["E"] == E and r["attrs"]["nu"] == nu

@@ -119,7 +119,11 @@ def grid_coordinates(model, positions):
 def box_mask(x1, x2, center: float, half_width: float, y_line: float = 0.0):
     """Nodes of the square box ``-a < x1 - x_c <= a``, ``|x2 - y_line| < a``."""
     d = x1 - center
-    tol = 1e-9 * half_width
+    # the SEN's boxes have their edges on node columns (tip and sides multiples of h/2): a
+    # tolerance well above the round-off of x1 - x_c (float32: ~1e-8 m at 0.1 m) decides
+    # those nodes the same way at every box position, or Q_B's central difference counts a
+    # column more on one side
+    tol = 1e-4 * half_width
     return (d > -half_width + tol) & (d <= half_width + tol) & (jnp.abs(x2 - y_line) < half_width - tol)
 
 
