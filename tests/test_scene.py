@@ -22,6 +22,46 @@ def test_total_body_force_equals_traction_times_width(scene):
         assert np.all(np.abs(x[loaded, 1]) > 0.15 - scene.meta["horizon"])
 
 
+def test_with_parameters_sets_a_load_by_its_name(scene):
+    """``with_parameters(top=T)`` scales the top layer's traction only: its resultant is
+    T x width x h(t) (the layer's body force T h(t) / eps over eps x width), exactly as for
+    the scene's own 3.5 MPa, and the bottom layer keeps -3.5 MPa x width; the ramp is kept
+    (f0 is then the first ramped load's rate: T / 350 us); attrs() reports the new value.
+    A prescribed load is set by its name the same way (initial_state imposes it: its
+    magnitude along the spec's direction (2, 0) m/s), a vector value and an unknown name are
+    refused, named."""
+    V = scene.volumes[:, None]
+    top = scene.positions[:, 1] > 0
+    new = scene.with_parameters(top=7e6)
+    for t in (100e-6, 500e-6):
+        ramp = min(t / 350e-6, 1.0)
+        b = np.asarray(new.body_force(t)) * V
+        assert b[top, 1].sum() == pytest.approx(7e6 * 0.1 * ramp, rel=1e-12)
+        assert b[~top, 1].sum() == pytest.approx(-3.5e6 * 0.1 * ramp, rel=1e-12)
+        np.testing.assert_array_equal(b[~top], np.asarray(scene.body_force(t))[~top] * V[~top])
+    a = new.attrs()
+    assert (a["load_top"], a["load_bottom"]) == (7e6, 3.5e6)
+    assert a["ramp_time"] == pytest.approx(350e-6, rel=1e-15) and a["f0"] == pytest.approx(7e6 / 350e-6, rel=1e-12)
+    assert scene.attrs()["load_top"] == 3.5e6  # the original is unchanged
+    with pytest.raises(TypeError, match=r"unknown parameters \['topp'\]"):
+        scene.with_parameters(topp=1.0)
+
+    from pdjax.scenes.spec import Body, Load, MaterialSpec, Region, Run, SceneSpec
+    spec = SceneSpec(horizon=4e-3, m=4, body=Body(0.04, 0.04, (0.0, -0.02)),
+                     material=MaterialSpec(7.2e10, 4.0, 2440.0, failure=False), run=Run(2e-6, save_every=1e-6),
+                     loads=(Load("velocity", Region("edge", edge="left", depth=2e-3), (2.0, 0.0), "hammer",
+                                 components=(1,)),))
+    plate = pdjax.build(spec)
+    driven = plate.positions[:, 0] < 2e-3
+    with pytest.raises(TypeError, match="load 'hammer': a load's value is its magnitude"):
+        plate.with_parameters(hammer=(5.0, 0.0))  # the spec's vector: refused, not broadcast
+    for s, speed in ((plate, 2.0), (plate.with_parameters(hammer=5.0), 5.0)):
+        assert s.attrs()["load_hammer"] == speed
+        v = np.asarray(plate.model.bonds.from_state(pdjax.initial_state(s.model).v))
+        np.testing.assert_array_equal(v[driven, 0], speed)
+        assert np.all(v[~driven] == 0.0) and np.all(v[:, 1] == 0.0)
+
+
 def test_notch_nodes_removed():
     scene = small_sen(notch="rectangle")
     h, eps = scene.meta["h"], scene.meta["horizon"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
+import numpy as np
 import jax.numpy as jnp
 
 from ..model import energy as _energy
@@ -129,6 +130,10 @@ class Model(eqx.Module):
                 t_r = conv(ramp if ramp is not None else old.time.ramp_time)
                 rate = f0 if f0 is not None else old.value / old.time.ramp_time
                 forces[i] = eqx.tree_at(lambda t: (t.value, t.time.ramp_time), old, (conv(rate * t_r), t_r))
+        for name in {f.name for f in forces + list(load.prescribed)} & set(values):
+            if np.ndim(values[name]) != 0:  # a vector would broadcast against the grid's last axis
+                raise TypeError(f"load {name!r}: a load's value is its magnitude along the load's own "
+                                f"direction, a number; got shape {np.shape(values[name])}")
         forces = [eqx.tree_at(lambda t: t.value, f, conv(values.pop(f.name))) if f.name in values else f
                   for f in forces]
         prescribed = [eqx.tree_at(lambda t: t.value, p, conv(values.pop(p.name))) if p.name in values else p
