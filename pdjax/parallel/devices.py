@@ -78,12 +78,24 @@ def initialize(coordinator_address: str | None = None, num_processes: int | None
     ...).  ``cpu_devices`` splits each process's CPU into that many devices."""
     args = {"coordinator_address": coordinator_address, "num_processes": num_processes,
             "process_id": process_id}
+    source = {key: key for key in args}
     for key, var in ENV.items():
         if args[key] is None and os.environ.get(var):
-            args[key] = os.environ[var]
-    for key in ("num_processes", "process_id"):
+            args[key], source[key] = os.environ[var], var
+    for key, least in (("num_processes", 1), ("process_id", 0)):
         if args[key] is not None:
-            args[key] = int(args[key])
+            # refused here, naming its source: JAX would wait for processes that never come
+            value = args[key]
+            try:
+                args[key] = int(str(value).strip())
+            except ValueError:
+                args[key] = None
+            if args[key] is None or args[key] < least or isinstance(value, (bool, float)):
+                raise ValueError(f"{source[key]} must be a whole number >= {least}, got {value!r}")
+    n, k = args["num_processes"], args["process_id"]
+    if n is not None and k is not None and k >= n:
+        raise ValueError(f"process_id {k} (from {source['process_id']}) is not below the {n} processes "
+                         f"(from {source['num_processes']}): ids run from 0 to {n - 1}")
     if cpu_devices:
         use_cpu_devices(cpu_devices)
     if jax.config.values.get("jax_cpu_collectives_implementation") is None:
