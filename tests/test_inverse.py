@@ -86,3 +86,29 @@ def test_end_time_cap_shortens_observe_and_identify(scene, monkeypatch):
     np.testing.assert_array_equal(np.asarray(capped), np.asarray(full)[:3])
     fit = pdjax.identify(scene, POINTS, full, params=("c",), save_every=5e-6, steps=0)
     assert fit.loss_history[0] < 1e-12  # the scene's own c on the frames up to the cap
+
+
+def test_gradient_with_failure_on_is_the_fixed_mask_derivative():
+    """Failure on, loaded hard enough (f0 = 1e12 Pa/s to 20 us, m = 2: 32 nodes) that 19
+    bonds break by 40 us (measured with simulate).  ``observe``'s gradient holds the
+    broken-bond mask fixed, and here that is the derivative of the run itself: a bond breaks
+    at |S| = k S_c = 10 S_c, where its force is exp(-k^2/2) = exp(-50) of the scale of its
+    peak, so even a break moved by a step would change nothing a finite difference resolves
+    (and at this loading rate the perturbations of up to 1e-3 move none: the same holds at
+    k = 1.5).  The central difference's error is then its truncation error alone, ~ step^2:
+    going from a relative step of 1e-3 to 1e-4 divides the gap |grad/fd - 1| by 100
+    (measured 0.99985 to 1.00002 x 100; the gap is 1e-5 to 1e-7 at 1e-3), within 1% (the
+    step^4 term and the round-off, 1e-16 / (1e-4 |fd|), are below 1e-3 of it).  A gradient
+    off by a part the step does not control (a term lost with failure on: the bonds
+    p - d -> p without their derivative give a gap of 1.16 at both steps) fails."""
+    sc = small(failure=True, f0=1e12, m=2)
+    fn = observe_fn(sc, POINTS, 40e-6, save_every=10e-6)
+    params = {"c": sc.material.c, "beta": sc.material.beta, "rho": sc.material.rho, "f0": 1e12}
+    grads = jax.grad(lambda p: jnp.sum(fn(p)))(params)
+    for key in ("c", "f0"):
+        gap = []
+        for step in (1e-3, 1e-4):
+            g, fd = grad_check(fn, params, key, rel_step=step, gradient=grads[key])
+            gap.append(g / fd - 1)
+        assert float(grads[key]) != 0.0 and 1e-7 < abs(gap[0]) < 1e-4, (key, gap)
+        assert gap[1] / gap[0] == pytest.approx(0.01, rel=0.01), (key, gap)
