@@ -1,8 +1,14 @@
+import os
+
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+# Tests that call the command line in this process must not turn on the persistent
+# compilation cache for every test after them (a cache hit counts no compile, which the
+# no-recompile test reads); the README's blocks (tests/test_readme.py) use the cache as a user would.
+os.environ["PDJAX_CACHE"] = "off"
 
 import pdjax  # noqa: E402
 

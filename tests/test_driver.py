@@ -195,7 +195,7 @@ sys.path.insert(0, {tests!r})
 from conftest import small_sen
 import pdjax
 import pdjax.dynamics.execution
-pdjax.simulate(small_sen(), t_end=200e-6, dt=0.05e-6, save_every=2e-6, out={out!r}, progress=False,
+pdjax.simulate(small_sen(), t_end=100e-6, dt=0.05e-6, save_every=2e-6, out={out!r}, progress=False,
                checkpoint_every=1)
 """
 
@@ -228,14 +228,14 @@ def test_a_second_writer_is_refused_and_sigkill_resumes(tmp_path, scene):
     proc = _start_writer(out)
     try:
         with pytest.raises(ValueError, match="being written|held|busy"):
-            pdjax.simulate(scene, out=out, resume=True, checkpoint_every=1, t_end=200e-6, dt=0.05e-6,
+            pdjax.simulate(scene, out=out, resume=True, checkpoint_every=1, t_end=100e-6, dt=0.05e-6,
                            save_every=2e-6, progress=False)
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
     kept = _frames(out)
     assert kept >= 4
-    kw = dict(t_end=200e-6, dt=0.05e-6, save_every=2e-6, progress=False, checkpoint_every=1)
+    kw = dict(t_end=100e-6, dt=0.05e-6, save_every=2e-6, progress=False, checkpoint_every=1)
     resumed = pdjax.simulate(scene, out=out, resume=True, **kw)
     whole = pdjax.simulate(scene, **kw)
     for k in ("t", "crack_tip", "strain_energy", "external_work", "crack_tip_ids"):

@@ -136,17 +136,18 @@ def python_environment() -> Path:
 
 
 def environment() -> dict:
-    from pdjax.compilation_cache import cache_dir, cache_disabled
+    from pdjax.compilation_cache import cache_dir
 
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_") and k != "PDJAX_T_END_MAX"}
+    # as a user's shell: the command line's cache on (conftest turns it off for in-process tests)
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("JAX_") and k not in ("PDJAX_T_END_MAX", "PDJAX_CACHE")}
     env["PATH"] = f"{python_environment() / 'bin'}{os.pathsep}{env.get('PATH', '')}"
     env["PDJAX_T_END_MAX"] = T_END_MAX
     env["MPLBACKEND"] = "Agg"
     env["PYTHONUNBUFFERED"] = "1"
-    if not cache_disabled():
-        env["JAX_COMPILATION_CACHE_DIR"] = cache_dir()
-        env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
-        env["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+    env["JAX_COMPILATION_CACHE_DIR"] = cache_dir()
+    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    env["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
     return env
 
 
