@@ -71,8 +71,30 @@ def halo_alive_mismatch(plan, sharded_alive, global_alive):
     return bad, checked
 
 
+#: Probes of the sharded runs: a point on the crack line's row ahead of the notch, one in the
+#: top load layer, and the force on the top load layer (a region that spans every shard).
+PROBES = (("ahead", (0.05, 0.001)), ("layer", (0.09, 0.145)))
+#: The force probe's region: a block astride three of the four shards' columns.
+PULL = dict(x=(0.03, 0.07), y=(0.0, 0.05))
+
+
+def probed_scene():
+    """The mirrored SCENE with the PROBES (the same compiled programs, a few more outputs)."""
+    import dataclasses
+
+    from pdjax.scenes.sen import sen_spec
+    from pdjax.scenes.spec import Probe, Region
+
+    probes = tuple(Probe(name, at=at) for name, at in PROBES) + (
+        Probe("pull", "force", region=Region("rectangle", **PULL)),)
+    spec = dataclasses.replace(sen_spec(symmetric=True, **SCENE), probes=probes)
+    plain = pdjax.sen(symmetric=True, **SCENE)
+    built = pdjax.build(spec)
+    return type(built)(built.model, built.positions, {**built.meta, **{k: plain.meta[k] for k in ("notch", "notch_length")}})
+
+
 def run_checks(out, tmp):
-    scene = pdjax.sen(symmetric=True, **SCENE)
+    scene = probed_scene()
     whole = pdjax.simulate(scene, out=f"{tmp}/whole.h5", **RUN)
     sharded = pdjax.simulate(scene, devices=4, **RUN)  # 30 columns padded to 4 x 8
     out["failed_bonds"] = int(whole.series["failed_bonds"][-1])
@@ -85,6 +107,14 @@ def run_checks(out, tmp):
     out["run_residual"] = rel(sharded.series["energy_residual"] - whole.series["energy_residual"] + whole.series["external_work"],
                               whole.series["external_work"])
     out["run_alive_equal"] = bool(np.array_equal(np.asarray(sharded.state.alive), np.asarray(whole.state.alive)))
+    keys = [f"{p}_{q}{c}" for p, _ in PROBES for q in "uv" for c in (1, 2)] + ["pull_f1", "pull_f2"]
+    out["probe_keys_missing"] = sorted(set(keys) - set(sharded.series) | set(keys) - set(whole.series))
+    out["run_probes"] = max(rel(sharded.series[k], whole.series[k]) for k in keys if k in sharded.series)
+    i, j = (int(np.argmin(np.linalg.norm(scene.positions - np.asarray(at), axis=1))) for _, at in PROBES)
+    out["probe_point_u"] = max(rel(whole.series[f"ahead_u{c + 1}"], whole.snapshots["u"][:, i, c]) for c in range(2))
+    out["probe_point_u"] = max(out["probe_point_u"], *(rel(whole.series[f"layer_u{c + 1}"],
+                                                          whole.snapshots["u"][:, j, c]) for c in range(2)))
+    out["probe_pull_f2_last"] = float(whole.series["pull_f2"][-1])
     out["run_failed_equal"] = bool(np.array_equal(sharded.snapshots["failed"], whole.snapshots["failed"]))
 
     # the halo copies of the failure mask agree with their owners (the same calls as the

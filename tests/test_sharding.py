@@ -67,6 +67,13 @@ def test_sharded_sen_run_with_failure_equals_unsharded(measured):
     for key in ("run_u", "run_v", "run_damage", "run_series", "run_residual"):
         assert m[key] <= TOL_RUN, (key, m[key])
     assert m["run_alive_equal"] and m["run_failed_equal"]
+    # probes (sharding_checks.PROBES, PULL): every series there, the sharded ones equal to the
+    # unsharded ones as the other series; a point probe is its node's u, exactly; the force
+    # on the block astride three shards is not a vanishing number (18.4 kN/m at 100 us), so
+    # its agreement is not that of round-off noise
+    assert m["probe_keys_missing"] == []
+    assert m["run_probes"] <= TOL_RUN and m["probe_point_u"] == 0.0
+    assert m["probe_pull_f2_last"] > 1e4
 
 
 def test_halo_copies_of_the_failure_mask_agree_with_their_owners(measured):
