@@ -10,8 +10,9 @@ import pytest
 import pdjax.compilation_cache
 from pdjax.cli import main
 
-#: One horizon of 20 mm at m = 2 (150 nodes in the mirrored half), 20 us: seconds.
-STUDY = ["study", "horizons", "--horizons", "0.02", "--m", "2", "--t-end", "2e-5", "--no-plots", "--quiet"]
+#: One horizon of 10 mm at m = 2 (600 nodes in the mirrored half), 20 us: the release-rate
+#: measurement of test_energy_release's float32 scene, whose compiled box balance it shares.
+STUDY = ["study", "horizons", "--horizons", "0.01", "--m", "2", "--t-end", "2e-5", "--no-plots", "--quiet"]
 
 
 @pytest.fixture
@@ -33,23 +34,23 @@ def test_study_horizons_runs_summarises_and_reads_back(tmp_path, capsys, cache_c
     assert main(["--no-cache", *STUDY, "--out-dir", out]) == 0
     first = capsys.readouterr().out
     assert cache_calls == []
-    assert sorted(os.listdir(out)) == ["sen_eps20mm.h5", "sen_eps20mm.xdmf", "sen_eps20mm.xdmf.h5", "summary.json"]
-    with h5py.File(os.path.join(out, "sen_eps20mm.h5"), "r") as f:
+    assert sorted(os.listdir(out)) == ["sen_eps10mm.h5", "sen_eps10mm.xdmf", "sen_eps10mm.xdmf.h5", "summary.json"]
+    with h5py.File(os.path.join(out, "sen_eps10mm.h5"), "r") as f:
         a = f.attrs
         assert (a["status"], a["precision"], bool(a["symmetric"]), a["preset"]) == ("complete", "float32", True,
                                                                                       "calibrated")
-        assert (a["horizon"], a["m"], a["notch"]) == (0.02, 2.0, "slit")
+        assert (a["horizon"], a["m"], a["notch"]) == (0.01, 2.0, "slit")
         assert a["t_end"] == pytest.approx(2e-5, rel=1e-12) and f["series/t"][-1] == pytest.approx(2e-5, rel=1e-12)
         # "auto": 0.4 x the stability limit, shortened to a whole number of steps per 10 us save
-        limit = pdjax.critical_time_step(pdjax.sen(0.02, 2, symmetric=True, precision="float32").model)
+        limit = pdjax.critical_time_step(pdjax.sen(0.01, 2, symmetric=True, precision="float32").model)
         assert a["dt"] == pytest.approx(1e-5 / math.ceil(1e-5 / (0.4 * limit)), rel=1e-12)
         assert "energy_release_rate" in f["series"] and f["series/crack_tip"][-1] == pytest.approx(0.025, abs=1e-9)
     s = json.load(open(os.path.join(out, "summary.json")))
     (run,), (kin,) = s["runs"], s["kinetic_relation"]
-    assert run["horizon"] == 0.02 and run["complete"] and run["initiation_time"] is None
+    assert run["horizon"] == 0.01 and run["complete"] and run["initiation_time"] is None
     assert kin["m"] == 2 and kin["window_us"] is None and kin["Gc_lattice"] == pytest.approx(500.0, rel=6e-8)
-    assert "| 20 | complete (20) | 25.00 (at 20 us) | 25.00 (at 20 us) |" in first
-    assert "| 20 | 2 | calibrated | - |" in first
+    assert "| 10 | complete (20) | 25.00 (at 20 us) | 25.00 (at 20 us) |" in first
+    assert "| 10 | 2 | calibrated | - |" in first
     assert main([*STUDY, "--out-dir", out]) == 0
     again = capsys.readouterr().out
     assert cache_calls == [()]
