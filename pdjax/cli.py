@@ -234,7 +234,7 @@ def _simulate_and_report(scene, run, out, args, t0) -> int:
                             allow_large=args.allow_large, xdmf=not args.no_xdmf,
                             checkpoint_every=0 if distributed else (
                                 run.snapshot_every if args.checkpoint_every is None else args.checkpoint_every))
-    if getattr(args, "distributed", False):  # each process wrote its part (pdjax.parallel.parts)
+    if distributed:  # each process wrote its part (pdjax.parallel.parts)
         from pdjax.parallel.parts import part_path
         import jax
         print(f"process {jax.process_index()} done in {time.perf_counter() - t0:.1f} s: wrote "

@@ -145,9 +145,10 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
                                execution.gather(xs) if checkpoint_every else None,
                                resume_frames=done + 1 if done else None, lock=lock)
     size = body_size(scene.positions, scene.meta["h"])
-    warned = []
+    warned = False
 
     def record(series, nodes, index, snapshot, flush=True):
+        nonlocal warned
         row = {k: execution.value(series, k) for k in series_keys if k != "crack_length"}
         padded = np.full((MAX_TIPS, 2), np.nan)
         padded_ids = np.full(MAX_TIPS, -1, np.int64)
@@ -168,8 +169,8 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
                 result.snapshots["t"].append(row["t"])
                 for k, v in snap.items():
                     result.snapshots[k].append(v)
-            if "u" in snap and not warned and check_displacement(snap["u"], size, row["t"]):
-                warned.append(True)
+            if "u" in snap and not warned:
+                warned = check_displacement(snap["u"], size, row["t"])
         if writer is not None:
             writer.append(row, snap, padded, padded_ids, flush=flush)
         return row
@@ -306,7 +307,7 @@ def _claim(path: str, resume: bool, overwrite: bool):
 
 def _describe(path: str) -> str:
     try:
-        res = read_results(path)
+        res = read_results(path, snapshots=False)
     except Exception:  # noqa: BLE001 - any unreadable file is described as such
         return "not a readable results file"
     t = res.series.get("t", np.zeros(0))
@@ -356,7 +357,7 @@ def _resumable(path, attrs) -> Result:
     """The previous run in ``path``, if its settings are the new run's (else a ValueError
     naming the keys that differ)."""
     try:
-        previous = read_results(path)
+        previous = read_results(path, snapshots=False)
     except (OSError, KeyError) as err:
         raise ValueError(f"{path} is not a results file that can be resumed ({err}); "
                          f"pass overwrite=True (--overwrite) to replace it") from None

@@ -86,7 +86,7 @@ class Execution(abc.ABC):
 
     def locate_nonfinite(self, start, dt, n_steps: int, dt_s: float) -> str:
         """Where, in the block of ``n_steps`` from ``start``, the state became NaN/Inf."""
-        step0 = int(self.value({"step": self.gather(start).step}, "step"))
+        step0 = int(self.value({"step": start.step}, "step"))
         return (f"between steps {step0} and {step0 + n_steps} (t = {step0 * dt_s * 1e6:.4f} to "
                 f"{(step0 + n_steps) * dt_s * 1e6:.4f} us)")
 

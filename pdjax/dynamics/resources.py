@@ -78,6 +78,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..io.hdf5 import FIELDS
+
 #: Bytes per integrated node: ``NODE_FLOATS`` floats and ``NODE_BYTES`` bytes (module docstring).
 NODE_FLOATS, NODE_BYTES = 32.5, 119.0
 #: Bytes per bond slot of the stencil layout.
@@ -102,8 +104,6 @@ BOND_RATE = {"float32": 5e8, "float64": 2e8}
 LONG_RUN_S = 3600.0
 #: Bytes of the series of one frame: about 20 scalars (8 B) and 8 crack tips (x, y, id).
 SERIES_FRAME_BYTES = 20 * 8 + 8 * (2 * 8 + 8)
-#: Bytes per node of each snapshot field at float size ``s``: ``(floats, bytes)``.
-FIELD_BYTES = {"u": (2, 0), "v": (2, 0), "damage": (1, 0), "softening": (0, 1), "failed": (0, 1)}
 
 ALLOW = ("pass allow_large=True (pdjax.build, pdjax.sen, pdjax.load_deck, pdjax.run_deck; "
          "--allow-large on the command line) to go ahead anyway")
@@ -314,8 +314,12 @@ def check_scene(spec, allow_large: bool = False, memory=None, device=None) -> Sc
 def snapshot_bytes(nodes: int, fields, precision: str = "float64") -> int:
     """Bytes of one snapshot: ``fields`` (of ``u, v, damage, softening, failed``) x ``nodes``
     x their item sizes (floats of the run's precision, booleans of one byte)."""
-    s = 8 if precision == "float64" else 4
-    return int(nodes) * sum(FIELD_BYTES[f][0] * s + FIELD_BYTES[f][1] for f in fields)
+    real = np.dtype(precision)
+    per_node = 0
+    for f in fields:  # the results file's layout: trailing shape and type of each field
+        tail, dtype = FIELDS[f]
+        per_node += int(np.prod(tail, dtype=int)) * (real.itemsize if dtype == np.float64 else np.dtype(dtype).itemsize)
+    return int(nodes) * per_node
 
 
 @dataclass(frozen=True)

@@ -20,14 +20,13 @@ the set of broken bonds does not).  It is exact with failure off.
 
 from __future__ import annotations
 
-import math
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.timeline import capped_t_end, resolve_time_step
+from ..dynamics.timeline import capped_t_end, check_time, resolve_time_step
 from ..dynamics.stepper import initial_state, rollout
 
 #: Constants ``observe`` differentiates with respect to (and load values by load name).
@@ -110,9 +109,8 @@ def _observe(model, params, probe, dt, n_inner: int, n_outer: int, checkpoint: b
 
 def observation_times(scene, t_end: float, dt="auto", save_every: float = 10e-6):
     """``(dt, steps per save, saves)`` of an observation (``dt`` as ``simulate`` resolves it)."""
-    for name, value in (("t_end", t_end), ("save_every", save_every)):
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
+    check_time("t_end", t_end)
+    check_time("save_every", save_every)
     t_end = capped_t_end(t_end)  # $PDJAX_T_END_MAX, as in simulate
     dt = resolve_time_step(scene, dt, save_every)
     per_save = max(1, int(round(save_every / dt)))

@@ -439,12 +439,16 @@ def read_checkpoint(path) -> tuple[dict, int] | None:
         return {k: g[k][...] for k in g if k != "frame"}, frame
 
 
-def read_results(path) -> Result:
+def read_results(path, snapshots: bool = True) -> Result:
     """Read a results file written by ``simulate`` (one still being written, or whose writer
-    was killed, is read as a SWMR reader sees it)."""
+    was killed, is read as a SWMR reader sees it).  ``snapshots=False`` leaves them in the
+    file (``Result.snapshots`` a ``FileSnapshots``): the attributes and series alone."""
     with open_results(path) as f:
         attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
         res = Result(attrs, f["mesh/positions"][...], f["mesh/volumes"][...])
         res.series = {k: f["series"][k][...] for k in f["series"]}
-        res.snapshots = {k: f["snapshots"][k][...] for k in f["snapshots"]}
+        if snapshots:
+            res.snapshots = {k: f["snapshots"][k][...] for k in f["snapshots"]}
+    if not snapshots:
+        res.snapshots = FileSnapshots(path)
     return res

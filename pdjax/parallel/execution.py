@@ -80,8 +80,3 @@ class ShardExecution(Execution):
     def node_field(self, nodes, name):
         start, data = self.plan.local_columns(nodes[name], 0)
         return data[self.cols + self.c0 - start, self.rows]
-
-    def locate_nonfinite(self, start, dt, n_steps, dt_s):
-        step0 = int(_host(start.step))
-        return (f"between steps {step0} and {step0 + n_steps} (t = {step0 * dt_s * 1e6:.4f} to "
-                f"{(step0 + n_steps) * dt_s * 1e6:.4f} us)")
