@@ -17,9 +17,10 @@ starting from the closed form.  Both virtual tests are free of the grid spacing 
 ``m = eps / h``, so the fit depends on ``m``, the influence function and the failure factor
 ``k`` only, not on the horizon; and ``E_lattice`` is proportional to ``c beta`` and
 ``Gc_lattice`` to ``c``, so the fitted ``c / Gc`` and ``beta Gc / E`` do not depend on the
-targets.  ``calibrated_constants`` (the "calibrated" preset of the SEN scene) caches one fit
-per ``(m, influence, k)`` and scales it; ``tests/test_calibration.py`` checks both facts
-and that the cache agrees with a fresh fit.
+targets.  ``calibrated_constants`` (the "calibrated" preset of the SEN scene) scales one fit
+per ``(m, influence, k)``, read from a table of common lattices (``_TABLE``, keyed on the
+exact ``m``) or computed; ``tests/test_calibration.py`` checks both facts and that the table
+agrees with a fresh fit.
 """
 
 from __future__ import annotations
@@ -173,9 +174,13 @@ _TABLE = {
 }
 
 
-@functools.lru_cache(maxsize=64)
-def _computed_unit_fit(m: float, influence: str, k) -> tuple[float, float]:
-    """``(c / Gc, beta Gc / E)`` of the lattice fit (one ``calibrate`` per lattice)."""
+def _computed_unit_fit(m: float, influence: str, k: float | None) -> tuple[float, float]:
+    """``(c / Gc, beta Gc / E)`` of the lattice fit (one ``calibrate`` at the reference targets).
+
+    Not cached: the first fit of a stencil size costs a compile (8 to 11 s at ``m = 4`` and 6,
+    measured roughly on a loaded 2-core VM), which JAX keeps; after it a fit takes about 4 ms,
+    too little to be worth a cache that every caller would share.
+    """
     E, Gc = _REFERENCE
     fit = calibrate(E, Gc, _REFERENCE_HORIZON, m, influence, k)
     if not fit.converged:
@@ -184,6 +189,7 @@ def _computed_unit_fit(m: float, influence: str, k) -> tuple[float, float]:
 
 
 def _unit_fit(m: float, influence: str, k) -> tuple[float, float]:
+    m, k = float(m), None if k is None else float(k)
     if k is None and (m, influence) in _TABLE:
         return _TABLE[(m, influence)]
     return _computed_unit_fit(m, influence, k)
@@ -193,8 +199,8 @@ def calibrated_constants(E: float, Gc: float, horizon: float, m: float, influenc
                          failure_k: float | None = None) -> tuple[float, float]:
     """``(c, beta)`` that give ``E`` and ``Gc`` on the lattice of ``m = eps / h``.
 
-    The lattice fit of ``calibrate`` (to ``rtol = 1e-10``), cached per ``(m, influence,
-    failure_k)`` and scaled: ``c = (c/Gc)_fit Gc``, ``beta = (beta Gc/E)_fit E / Gc``.
+    The lattice fit of ``calibrate`` (to ``rtol = 1e-10``) for ``(m, influence, failure_k)``,
+    from ``_TABLE`` or computed, scaled: ``c = (c/Gc)_fit Gc``, ``beta = (beta Gc/E)_fit E / Gc``.
     ``horizon`` is accepted for the signature but does not enter (the fit is free of ``h``
     at fixed ``m``).  ``failure_k = 10`` changes ``Gc`` by ``exp(-50)``, below float64
     round-off, so the default (full separation) also serves the failing model.

@@ -63,9 +63,11 @@ from ..model.geometry import stencil_offsets
 from ..model.material import POISSON, Material, influence_moment
 
 
-@functools.lru_cache(maxsize=64)
 def lattice_stencil(horizon: float, m: float, influence: str = "normalized") -> dict:
-    """The full stencil of an interior node, per offset (numpy, read-only).
+    """The full stencil of an interior node, per offset (numpy).
+
+    Not cached: it takes 0.2 ms at ``m = 4`` and 0.6 ms at ``m = 8`` (measured roughly on a
+    loaded 2-core VM), less than moving its arrays to JAX (``stencil_arrays``, about 1 ms).
 
     Returns:
         dict with ``offsets`` (K, 2) int; ``r`` (K,) m; ``sqrt_r``; ``unit`` (K, 2);
@@ -82,9 +84,6 @@ def lattice_stencil(horizon: float, m: float, influence: str = "normalized") -> 
     out = {"offsets": d, "r": r, "sqrt_r": np.sqrt(r), "unit": d / n[:, None], "weight": w,
            "density_weight": w / h**2, "crossing_weight": np.where(d[:, 1] > 0, 2.0 * w * d[:, 1] / h, 0.0),
            "h": h}
-    for v in out.values():
-        if isinstance(v, np.ndarray):
-            v.setflags(write=False)
     return out
 
 

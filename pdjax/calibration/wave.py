@@ -36,7 +36,6 @@ frame.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -174,14 +173,18 @@ class WaveSetup:
     n_outer: int
 
 
-@functools.lru_cache(maxsize=16)
 def wave_setup(horizon: float, m: float, influence: str = "normalized", c: float = 400.0,
                beta: float = 6.5e6, rho: float = 1200.0, width: float = 4.0, travel: float = 8.0,
                n_outer: int = 4, courant: float = 0.5) -> WaveSetup:
     """Cells for both directions and a run in which the longitudinal pulse of half-width
     ``width`` horizons travels ``travel`` horizons (at the speed of ``(c, beta, rho)``); the
     cell is ``2 (travel + 6 width)`` horizons long, so the pulse stays ``exp(-36)`` small at
-    its ends.  ``dt = courant`` times the stable limit (``stability.critical_time_step``)."""
+    its ends.  ``dt = courant`` times the stable limit (``stability.critical_time_step``).
+
+    Not cached: building the cells takes about 0.1 s at ``m = 4`` (2.5 mm, measured roughly on
+    a loaded 2-core VM; 0.6 s the first time), against seconds for the runs of ``wave_moduli``
+    that use them, so each call builds its own (nothing a caller changes reaches another).
+    """
     length = 2 * (travel + 6 * width) * horizon
     cells = {d: wave_cell(horizon, m, d, length, influence, c, beta, rho) for d in DIRECTIONS}
     dt = courant * min(critical_time_step(cell.model) for cell in cells.values())
