@@ -320,6 +320,10 @@ def main(argv=None) -> int:
     parser.add_argument("--no-cache", action="store_true",
                         help="do not keep compiled programs on disk (default: kept in ~/.cache/pdjax/jax, "
                              "or PDJAX_CACHE_DIR; PDJAX_CACHE=off also turns it off)")
+    parser.add_argument("--no-vector-width", action="store_true",
+                        help="leave XLA_FLAGS as it is (default: before JAX starts, add "
+                             "--xla_cpu_prefer_vector_width=512, 512-bit SIMD on AVX-512 CPUs, none elsewhere; "
+                             "a value of that flag already in XLA_FLAGS is kept)")
     sub = parser.add_subparsers(dest="command", required=True)
     _sen_parser(sub)
     _calibrate_parser(sub)
@@ -327,8 +331,9 @@ def main(argv=None) -> int:
     _run_parser(sub)
     args = parser.parse_args(argv)
     try:
-        from pdjax.cpu_codegen import prefer_vector_width
-        prefer_vector_width()
+        if not args.no_vector_width:
+            from pdjax.cpu_codegen import prefer_vector_width
+            prefer_vector_width()
         _setup_devices(args)
         if not args.no_cache:
             from pdjax.compilation_cache import enable_compilation_cache

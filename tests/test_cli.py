@@ -2,6 +2,11 @@
 
 Each test names the 0.3.0 behaviour it replaces (issue 18, "Trust")."""
 
+import ast
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -74,3 +79,43 @@ def test_a_mirrored_run_counts_the_image_of_each_tip_off_the_mirror_line():
     assert _tip_count(Scene, tips) == 3
     Scene.meta = {"symmetric": False}
     assert _tip_count(Scene, tips) == 2
+
+
+# XLA_FLAGS: only the command line adds --xla_cpu_prefer_vector_width, never over a user's own
+# value, never once JAX has started, not with --no-vector-width, and never at ``import pdjax``.
+# Each case is a fresh process (XLA reads XLA_FLAGS when its backend starts, once per process).
+# ``sen --devices 0`` is refused (exit 2) right after the flag is set, before anything runs.
+XLA_CHECK = """
+import os, sys
+seen = [os.environ.get("XLA_FLAGS")]
+import pdjax, pdjax.cli
+seen.append(os.environ.get("XLA_FLAGS"))
+assert pdjax.cli.main(sys.argv[1].split() + ["sen", "--devices", "0"]) == 2
+seen.append(os.environ.get("XLA_FLAGS"))
+if sys.argv[2] == "started":
+    import jax.numpy as jnp
+    jnp.zeros(1).block_until_ready()  # a backend starts, reading XLA_FLAGS
+    assert pdjax.cli.main(["sen", "--devices", "0"]) == 2
+    seen.append(os.environ.get("XLA_FLAGS"))
+print(repr(seen))
+"""
+WIDE = "--xla_cpu_prefer_vector_width=512"
+
+
+@pytest.mark.parametrize("flags,options,then,expected", [
+    (None, "", "", WIDE),  # the command line's setting
+    ("--xla_cpu_prefer_vector_width=256", "", "", "--xla_cpu_prefer_vector_width=256"),  # the user's wins
+    ("--xla_force_host_platform_device_count=2", "", "",
+     "--xla_force_host_platform_device_count=2 " + WIDE),  # other flags are kept
+    (None, "--no-vector-width", "started", None),  # off; and once JAX runs, too late to set
+])
+def test_xla_flags_change_only_on_the_command_line_and_never_over_the_user(flags, options, then, expected):
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    if flags is not None:
+        env["XLA_FLAGS"] = flags
+    proc = subprocess.run([sys.executable, "-c", XLA_CHECK, options, then or "-"], env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    seen = ast.literal_eval(proc.stdout.strip().splitlines()[-1])
+    assert seen[0] == seen[1] == flags  # import pdjax (and pdjax.cli) changes nothing
+    assert seen[2:] == [expected] * (len(seen) - 2)

@@ -1,6 +1,11 @@
 """``pdjax.parallel.devices.initialize``: the distributed settings from arguments or the
 environment, without starting a cluster (``jax.distributed.initialize`` is replaced by a
-recorder)."""
+recorder); ``backend_started``, which must answer without starting JAX or changing its settings."""
+
+import os
+import pathlib
+import subprocess
+import sys
 
 import jax
 import pytest
@@ -59,3 +64,39 @@ def test_a_process_id_past_the_process_count_is_refused(joined, monkeypatch):
     with pytest.raises(ValueError, match=r"process_id 2 .* 2 processes"):
         devices.initialize(process_id=2)
     assert not [c for c in joined if isinstance(c, dict)]
+
+
+BACKEND_CHECK = """
+import jax
+from pdjax.parallel import devices
+jax.config.update("jax_num_cpu_devices", 3)
+assert not devices.backend_started() and not devices.backend_started()
+assert jax.config.values["jax_num_cpu_devices"] == 3  # the probe put the user's count back
+assert len(jax.devices()) == 3  # ... before the backend read it
+assert devices.backend_started()
+assert jax.config.values["jax_num_cpu_devices"] == 3
+devices.use_cpu_devices(2)  # after the start: a check only
+try:
+    devices.use_cpu_devices(4)
+except ValueError as err:
+    assert "4 devices asked for" in str(err), err
+else:
+    raise AssertionError("4 devices of 3 accepted")
+"""
+
+
+def test_backend_started_neither_starts_jax_nor_changes_its_settings():
+    """``backend_started`` (public JAX only): False before the first computation, with JAX's
+    CPU device count as the user set it (the probe restores it, and the backend then starts
+    with it), True after; ``use_cpu_devices`` then only checks.  A fresh process: this one's
+    backend has started."""
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES", "JAX_PLATFORMS")}
+    env["JAX_PLATFORMS"] = "cpu"
+    proc = subprocess.run([sys.executable, "-c", BACKEND_CHECK], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def test_no_private_jax_in_the_package():
+    """``jax._src`` is JAX's private code, free to change in any release."""
+    root = pathlib.Path(devices.__file__).parents[1]
+    assert [str(p.relative_to(root)) for p in sorted(root.rglob("*.py")) if "jax._src" in p.read_text()] == []

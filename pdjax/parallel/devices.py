@@ -18,14 +18,24 @@ from __future__ import annotations
 import os
 
 import jax
-from jax._src import xla_bridge
 
 ENV = {"coordinator_address": "PDJAX_COORDINATOR", "num_processes": "PDJAX_NUM_PROCESSES",
        "process_id": "PDJAX_PROCESS_ID"}
 
 
 def backend_started() -> bool:
-    return xla_bridge.backends_are_initialized()
+    # No public JAX API says whether a backend has started without starting one (jax.devices()
+    # and jax.extend.backend.backends() start it).  JAX's own rule does: jax_num_cpu_devices
+    # ("must be set before JAX is initialized") refuses a new value with a RuntimeError once a
+    # backend has started.  So ask for another value and put the old one back (a negative
+    # count, like the default -1, means "not set").
+    held = jax.config.values["jax_num_cpu_devices"]
+    try:
+        jax.config.update("jax_num_cpu_devices", held - 1 if held < 0 else -1)
+    except RuntimeError:
+        return True
+    jax.config.update("jax_num_cpu_devices", held)
+    return False
 
 
 def use_cpu_devices(n: int) -> None:
