@@ -68,7 +68,8 @@ def elastic_companion(eps: float, t_end: float, out_dir: str) -> dict:
 
 
 def main(argv=None) -> int:
-    from pdjax.analysis.hypotheses import initiation_time, open_run
+    from pdjax.analysis.metrics import initiation_time
+    from pdjax.analysis.runs import open_run
     from pdjax.analysis.study import run_file
     from pdjax.model import lefm
 

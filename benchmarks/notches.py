@@ -4,7 +4,7 @@ softening zone is.
     .venv/bin/python -m benchmarks.notches [--horizon 2.5e-3] [--out-dir benchmarks/results/notches]
 
 Runs ``pdjax sen --notch {slit,rectangle,rounded}`` (the default run's settings: mirrored
-half, dt = auto, calibrated, T = 560 us), then reads each file with ``pdjax.analysis.hypotheses``:
+half, dt = auto, calibrated, T = 560 us), then reads each file with ``pdjax.analysis.summary``:
 the crack tip at 460 and 520 us, the softening zone's thickness across the crack line (over
 ``x1`` from one horizon past the notch to one horizon behind the tip), the fraction of the
 softening zone within one horizon of the line, the mean ``|x2|`` of the line where the body
@@ -24,7 +24,8 @@ OUT = os.path.join(os.path.dirname(__file__), "results", "notches")
 
 def main(argv=None) -> int:
     import pdjax
-    from pdjax.analysis import hypotheses as H
+    from pdjax.analysis.runs import open_run
+    from pdjax.analysis.summary import summarize_run
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--horizon", type=float, default=2.5e-3)
@@ -39,7 +40,7 @@ def main(argv=None) -> int:
         scene = pdjax.sen(horizon=args.horizon, notch=notch, symmetric=True)
         pdjax.simulate(scene, t_end=560e-6, dt="auto", save_every=10e-6, out=path, progress=False)
         wall = time.perf_counter() - t0
-        summary = H.summarize_run(H.open_run(path))
+        summary = summarize_run(open_run(path))
         eps = args.horizon
         row = {"notch": notch, "nodes": scene.n_nodes, "bonds": scene.meta["n_bonds"], "wall_s": wall,
                "load_before": load, "load_after": os.getloadavg()[0], "V_max_over_c_R": summary["V_max_over_c_R"],

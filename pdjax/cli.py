@@ -115,7 +115,7 @@ def run_study_cli(args) -> int:
                         t_end=args.t_end, symmetric=not args.full_domain, precision=args.precision,
                         m=args.m, progress=not args.quiet, notch=args.notch)
     from pdjax.analysis.energy_release import format_kinetic_table
-    from pdjax.analysis.hypotheses import format_table
+    from pdjax.analysis.table import format_table
     print(format_table(summary))
     print("\nKinetic relation (G over the lattice's Gc across x2 = 0, mean +- std over the propagation window):\n")
     print(format_kinetic_table(summary["kinetic_relation"]))

@@ -219,7 +219,8 @@ def test_release_rates_of_a_rigid_translation_and_of_a_square_root_opening(tmp_p
     """
     import pdjax
     from pdjax.analysis.energy_release import release_rates, scene_of
-    from pdjax.analysis.hypotheses import SPEED_WINDOW, crack_speed, effective_young
+    from pdjax.analysis.lattice import effective_young
+    from pdjax.analysis.metrics import SPEED_WINDOW, windowed_speed
 
     scene = pdjax.sen(horizon=0.01, m=2, symmetric=True, precision="float32")
     h, l0 = 5e-3, 0.025
@@ -251,7 +252,7 @@ def test_release_rates_of_a_rigid_translation_and_of_a_square_root_opening(tmp_p
 
     r = release_rates(path, scene=again)
     E, nu, _ = effective_young(attrs)
-    tc, Vc = crack_speed(t, tip, SPEED_WINDOW)
+    tc, Vc = windowed_speed(t, tip, SPEED_WINDOW)
     V = np.full(len(t), np.nan)
     V[[int(np.argmin(np.abs(t - s))) for s in tc]] = Vc
     np.testing.assert_array_equal(r["tip_speed"], V)

@@ -21,7 +21,7 @@ tip does not move):
   band ``|x2| < 2 eps + the largest box's half side`` of the crack line (the only rows the
   measurement evaluates), to set against ``Gc`` times the crack extension.
 
-``V`` is the least-squares crack speed of ``hypotheses.crack_speed`` (40 us window).  A
+``V`` is the least-squares tip speed of ``metrics.windowed_speed`` (40 us window).  A
 broken bond is not recorded in the snapshots; it is taken as a softened bond holding its
 energy, which differs from the energy it held when it broke by less than ``exp(-k^2/2)``.
 
@@ -33,7 +33,6 @@ the time the tip is one horizon past the notch (``initiation_eps``) to the time 
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import warnings
@@ -42,7 +41,9 @@ import numpy as np
 
 from ..model import lefm
 from ..io.hdf5 import open_results
-from .hypotheses import SPEED_WINDOW, crack_speed, effective_young, initiation_time
+from .lattice import effective_young, lattice_toughness
+from .metrics import SPEED_WINDOW, initiation_time, windowed_speed
+from .runs import open_run
 
 #: Box sides in horizons (squares centred on the tip).
 BOX_SIDES = (2.0, 3.0, 4.0)
@@ -116,7 +117,6 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=No
     import jax.numpy as jnp
 
     from ..dynamics.energy_flux import band_rows, box_balance, grid_coordinates
-    from .hypotheses import open_run
 
     run = open_run(path)
     a = run.attrs
@@ -129,7 +129,7 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=No
     s = run.series
     t, tip = s["t"].astype(float), s["crack_tip"].astype(float)
     F = len(t)
-    tc, Vc = crack_speed(t, tip, SPEED_WINDOW) if F > 1 else (np.zeros(0), np.zeros(0))
+    tc, Vc = windowed_speed(t, tip, SPEED_WINDOW) if F > 1 else (np.zeros(0), np.zeros(0))
     V = np.full(F, np.nan)
     for tk, vk in zip(tc, Vc):
         V[int(np.argmin(np.abs(t - tk)))] = vk
@@ -204,19 +204,6 @@ def write_release_rates(path, rates: dict) -> None:
             g["energy_release_rate"].attrs[key] = value
 
 
-def lattice_toughness(attrs: dict) -> float:
-    """``Gc`` of the simulated lattice across ``x2 = 0`` (fracture virtual test), J/m^2."""
-    k = float(attrs["k"]) if attrs.get("failure") else None
-    return _lattice_toughness(float(attrs["c"]), float(attrs["beta"]), float(attrs["horizon"]), float(attrs["m"]),
-                              str(attrs.get("influence", "normalized")), k)
-
-
-@functools.lru_cache(maxsize=32)
-def _lattice_toughness(c, beta, horizon, m, influence, k) -> float:
-    from ..calibration.virtual_tests import measure
-    return float(measure(c, beta, horizon, m, influence, k)["Gc"])
-
-
 def propagation_window(t, tip, l0: float, eps: float, width: float, margin: float = EDGE_MARGIN):
     """Save mask of the running crack: from the tip one horizon past the notch ``l0`` until it
     is ``margin`` horizons from the far edge ``x1 = width``."""
@@ -232,8 +219,6 @@ def propagation_window(t, tip, l0: float, eps: float, width: float, margin: floa
 def kinetic_relation(path, rates: dict | None = None) -> dict:
     """``G/Gc`` over the propagation window for each method (mean, std, min, max), the
     speeds, and the energy in softened bonds per unit crack extension."""
-    from .hypotheses import open_run
-
     run = open_run(path)
     if rates is None:
         rates = {k: run.series[k] for k in SERIES_KEYS if k in run.series}

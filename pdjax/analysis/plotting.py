@@ -82,7 +82,7 @@ def _us(t: float) -> str:
 # --------------------------------------------------------------------------- the horizon study
 #
 # Figures of the paper's section 6 from the files of ``pdjax study horizons`` (read with
-# ``hypotheses.Run``; mirrored halves are shown as the full body).  Colours of the horizons,
+# ``runs.RunFile``; mirrored halves are shown as the full body).  Colours of the horizons,
 # largest first, follow the paper's overlay figure: red, yellow, blue.
 
 STUDY_COLOURS = ("tab:red", "gold", "tab:blue", "tab:green", "tab:purple")
@@ -140,7 +140,7 @@ def plot_displacement_field(run, path, times=None, box=(0.0, 0.1, -0.03, 0.03), 
     arrows span the box) with one arrow scale for all panels; the softening zone in red
     underneath.
     """
-    from .hypotheses import TIMES
+    from .summary import TIMES
 
     times = TIMES if times is None else times
     imgs, seen = [], set()
@@ -182,7 +182,7 @@ def plot_displacement_field(run, path, times=None, box=(0.0, 0.1, -0.03, 0.03), 
 
 def plot_softening_zones(runs, path, times=None, box=(0.0, 0.1, -0.015, 0.015)) -> None:
     """``SZ(t)`` (red) for each horizon (rows) at each time (columns), paper Fig. "softzone"."""
-    from .hypotheses import TIMES
+    from .summary import TIMES
 
     times = TIMES if times is None else times
     fig, axes = plt.subplots(len(runs), len(times), figsize=(6.2 * len(times), 2.1 * len(runs) + 0.5),
@@ -213,7 +213,7 @@ def plot_softening_overlay(runs, path, t=520e-6, box=(0.0, 0.1, -0.015, 0.015)) 
     "softzoneoverlap")."""
     from matplotlib.patches import Patch
 
-    from .hypotheses import TIME_TOLERANCE
+    from .summary import TIME_TOLERANCE
 
     imgs = [(run, run.image(t)) for run in runs]
     imgs = [(run, im) for run, im in imgs if im is not None]
@@ -255,9 +255,10 @@ def plot_softening_overlay(runs, path, t=520e-6, box=(0.0, 0.1, -0.015, 0.015)) 
 
 
 def plot_crack_history(runs, path, window=None) -> None:
-    """Crack tip ``l(t)`` and the smoothed crack speed (``hypotheses.crack_speed``) against
-    time for each horizon, with the Rayleigh speed of the simulated lattice."""
-    from .hypotheses import SPEED_WINDOW, crack_speed, effective_young, rayleigh_speed
+    """Crack tip ``l(t)`` and its smoothed speed (``metrics.windowed_speed``) against time
+    for each horizon, with the Rayleigh speed of the simulated lattice."""
+    from .lattice import effective_young
+    from .metrics import SPEED_WINDOW, rayleigh_speed, windowed_speed
 
     window = SPEED_WINDOW if window is None else window
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -268,7 +269,7 @@ def plot_crack_history(runs, path, window=None) -> None:
         label = _label(run) + ("" if run.complete else f" ({run.status[:20]})")
         ax1.plot(t * 1e6, tip * 1e3, "-o", ms=2, color=colour, label=label)
         if len(t) > 2:
-            tc, V = crack_speed(t, tip, window)
+            tc, V = windowed_speed(t, tip, window)
             ax2.plot(tc * 1e6, V, "-o", ms=2, color=colour, label=_label(run))
         E, nu, _ = effective_young(run.attrs)
         speeds.setdefault(round(rayleigh_speed(E, float(run.attrs["rho"]), nu)["c_R"]), []).append(run.horizon)
@@ -306,7 +307,8 @@ def plot_study(out_dir, fig_dir=None, times=None) -> list:
     """
     import os
 
-    from .hypotheses import TIME_TOLERANCE, TIMES, open_run
+    from .runs import open_run
+    from .summary import TIME_TOLERANCE, TIMES
 
     times = TIMES if times is None else tuple(times)
     fig_dir = out_dir if fig_dir is None else fig_dir

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from ..io.hdf5 import open_results
-from .hypotheses import open_run
+from .runs import open_run
 
 
 def _bond_arrays(scene, u):

@@ -3,7 +3,7 @@
 ``run_study`` runs one resumable HDF5 file per horizon (``sen_eps<mm>.h5`` in ``out_dir``)
 with checkpoints after every frame: run the same command again and it continues where it
 stopped.  Each file then gets its energy release rate series (``energy_release``).
-``hypotheses.summarize`` reads the files (no re-simulation) into the table of the paper's
+``summary.summarize`` reads the files (no re-simulation) into the table of the paper's
 hypotheses and ``energy_release.kinetic_relation`` into the kinetic relation ``G/Gc``,
 both written as ``summary.json`` beside them.
 
@@ -40,7 +40,7 @@ def run_study(horizons=PAPER_HORIZONS, preset: str = "calibrated", out_dir: str 
     """
     import pdjax
     from .energy_release import add_release_rates, kinetic_relation
-    from .hypotheses import json_safe, summarize
+    from .summary import json_safe, summarize
 
     os.makedirs(out_dir, exist_ok=True)
     files, walls = [], {}
@@ -75,14 +75,15 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
     import h5py
     import numpy as np
 
-    from .hypotheses import TIMES
+    from ..io.hdf5 import open_results
+    from .summary import TIMES
 
     times = TIMES if times is None else tuple(times)
     os.makedirs(dst_dir, exist_ok=True)
     out = []
     for src in sorted(glob.glob(os.path.join(src_dir, "sen_eps*mm.h5"))):
         dst = os.path.join(dst_dir, os.path.basename(src))
-        with h5py.File(src, "r") as f, h5py.File(dst, "w", libver=("earliest", "v110")) as g:
+        with open_results(src) as f, h5py.File(dst, "w", libver=("earliest", "v110")) as g:
             for k, v in f.attrs.items():
                 g.attrs[k] = v
             g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])
