@@ -35,7 +35,7 @@ OUT = os.path.join(HERE, "results", "study_auto")
 def compare_dt(path, half_path, times=(460e-6, 520e-6)) -> dict:
     import h5py
 
-    from pdjax.analysis.hypotheses import open_run
+    from pdjax.analysis.runs import open_run
 
     a, b = open_run(path), open_run(half_path)
     n = min(len(a.series["t"]), len(b.series["t"]))
@@ -57,7 +57,7 @@ def compare_dt(path, half_path, times=(460e-6, 520e-6)) -> dict:
 
 
 def compare_precision(path, reference: dict) -> dict | None:
-    from pdjax.analysis.hypotheses import open_run
+    from pdjax.analysis.runs import open_run
 
     run = open_run(path)
     ref = next((r for r in reference["runs"] if abs(r["horizon"] - run.horizon) < 1e-9), None)
@@ -74,7 +74,7 @@ def compare_precision(path, reference: dict) -> dict | None:
 
 def main(argv=None) -> int:
     from pdjax.analysis.energy_release import add_release_rates, format_kinetic_table, kinetic_relation
-    from pdjax.analysis.hypotheses import TIMES, json_safe
+    from pdjax.analysis.summary import TIMES, json_safe
     from pdjax.analysis.plotting import plot_kinetic_relation, study_files
     from pdjax.analysis.strains import strain_conditions
 
