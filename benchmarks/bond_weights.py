@@ -15,10 +15,10 @@ from pdjax.model.fused import fused_force, bond_force_magnitude
 for prec in ("float32", "float64"):
     s = pdjax.sen(notch="rectangle", precision=prec); m = s.model; b = m.bonds; mat = m.material
     u = b.to_state(jnp.asarray(np.random.default_rng(0).normal(size=(s.n_nodes, 2)) * 1e-6, prec))
-    W = jnp.stack([b.valid[i].astype(prec) * (w / b.node_volume) for i, w in enumerate(b.weights)])  # precomputed per-bond weights
+    W = jnp.stack([b.valid[i].astype(prec) * (w / b.node_volume) for i, w in enumerate(b.offset_weight)])  # precomputed per-bond weights
     def precomputed(u, W, alive, k=10.0):
         views = b.neighbour_views(u); fx = 0.; fy = 0.; surv = []
-        for i, (v, (ex, ey), ir, sr) in enumerate(zip(views, b.units, b.inverse, b.roots)):
+        for i, (v, (ex, ey), ir, sr) in enumerate(zip(views, b.offset_unit, b.offset_inv_r, b.offset_sqrt_r)):
             S = ((v[0] - u[0]) * ex + (v[1] - u[1]) * ey) * ir
             live = alive[i] & (jnp.abs(S) <= k * mat.critical_strain(sr))
             surv.append(live)

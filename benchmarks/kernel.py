@@ -47,7 +47,8 @@ def stored_kernel(u, bonds, material, alive, k, closed_form=False):
     views = bonds.neighbour_views(u)
     fx, fy, survivors = jnp.zeros_like(u[0]), jnp.zeros_like(u[1]), []
     scale = 1.0 / bonds.node_volume
-    for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.units, bonds.inverse, bonds.roots, bonds.weights)):
+    for b, (v, (ex, ey), ir, sr, w) in enumerate(zip(views, bonds.offset_unit, bonds.offset_inv_r, bonds.offset_sqrt_r,
+                                                         bonds.offset_weight)):
         S = ((v[0] - u[0]) * ex + (v[1] - u[1]) * ey) * ir
         live = alive[b] & within_failure_strain(S, sr, material, k)
         survivors.append(live)

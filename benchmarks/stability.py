@@ -48,10 +48,10 @@ def critical_dt(horizon: float, failure: bool, steps: int = 600, seed: int = 0) 
     @jax.jit
     def final_energy(dt):
         end, _ = rollout(model, state0, dt, steps, 1)
-        f = diagnostics.frame(model, end, dt, snapshot=False)
+        f = diagnostics.frame(model, end, dt, snapshot=False)[0]
         return f["kinetic_energy"] + f["strain_energy"] + f["fracture_energy"]
 
-    e0 = float(diagnostics.frame(model, state0, 1.0, snapshot=False)["kinetic_energy"])
+    e0 = float(diagnostics.frame(model, state0, 1.0, snapshot=False)[0]["kinetic_energy"])
     gersh = pdjax.critical_time_step(model)
     power = pdjax.critical_time_step(model, "power", iterations=2000)
 
@@ -85,8 +85,8 @@ def energy_drift(precision: str, steps: int = 100_000) -> dict:
     state = initial_state(model, u0=u0)
     dt = 0.1 * pdjax.critical_time_step(model)
     dta = jnp.asarray(dt, state.u.dtype)
-    frame = lambda m, s: diagnostics.frame(m, s, dta, snapshot=False)
-    e0 = float(diagnostics.frame(model, state, dta, snapshot=False)["strain_energy"])
+    frame = lambda m, s: diagnostics.frame(m, s, dta, snapshot=False)[0]
+    e0 = float(diagnostics.frame(model, state, dta, snapshot=False)[0]["strain_energy"])
     t0 = time.perf_counter()
     _, frames = jax.jit(lambda s: rollout(model, s, dta, steps // 100, 100, frame))(state)
     total = np.asarray(frames["kinetic_energy"] + frames["strain_energy"], np.float64)

@@ -422,8 +422,8 @@ def _state_from(template, arrays, model):
         if ref is None:
             fields[name] = None
             continue
-        value = model.carried_alive(jnp.asarray(arrays[name])) if name == "alive" else arrays[name]
-        fields[name] = jnp.asarray(value, ref.dtype)
+        fields[name] = (model.carried_alive(arrays[name]) if name == "alive"
+                        else jnp.asarray(arrays[name], ref.dtype))
     return type(template)(**fields)
 
 

@@ -57,10 +57,11 @@ def test_fracture_test_matches_a_simulation_lattice(m):
     R = int(np.ceil(m))
     grid, bonds = patch(m, cols=6 * R)
     mat = material()
-    x = np.asarray(bonds.x1)
+    x = grid.positions[:, 0]
     inner = (x > 2 * R * grid.h) & (x < 4 * R * grid.h)
     cols = len(np.unique(np.floor(x[inner] / grid.h)))
-    energy = np.sum(np.asarray(bonds.coef)[inner] * np.asarray(bonds.crossing)[inner]) * float(mat.c)
+    crossing = bonds.bonds_crossing(grid, 0.0)
+    energy = np.sum(np.asarray(bonds.coef)[inner] * crossing[inner]) * float(mat.c)
     assert energy / (cols * grid.h) == pytest.approx(float(vt.fracture_energy(mat, m)), rel=1e-12)
 
 

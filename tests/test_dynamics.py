@@ -21,10 +21,10 @@ def smooth_field(x, amplitude):
 def energy_history(scene, u0, dt, n_inner, n_outer):
     model = scene.model
     state = initial_state(model, u0=u0)
-    frame = lambda m, s: diagnostics.frame(m, s, dt, snapshot=False)
+    frame = lambda m, s: diagnostics.frame(m, s, dt, snapshot=False)[0]
     run = jax.jit(lambda st: rollout(model, st, dt, n_inner, n_outer, frame))
     _, frames = run(state)
-    e0 = float(diagnostics.frame(model, state, dt, False)["strain_energy"])
+    e0 = float(diagnostics.frame(model, state, dt, False)[0]["strain_energy"])
     total = np.asarray(frames["kinetic_energy"] + frames["strain_energy"])
     return e0, total
 

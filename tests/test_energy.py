@@ -7,6 +7,7 @@ import pytest
 
 from conftest import small_sen
 from pdjax.model.energy import internal_force, strain_energy
+from pdjax.model.layout import PackedMask
 from pdjax.model.fused import fused_force
 from pdjax.model.geometry import partial_area
 from pdjax.model.material import influence_value
@@ -97,9 +98,9 @@ def test_energy_is_smooth_double_well(scene):
     e1, e2 = 1e-6, 2e-6
     assert float(scene.energy(stretch(e2))) / float(scene.energy(stretch(e1))) == pytest.approx(4.0, rel=1e-5)
     b = scene.model.bonds
-    bonds_with_strain = np.abs(np.array(b.units)[:, 1]) > 0
+    bonds_with_strain = np.abs(np.array(b.offset_unit)[:, 1]) > 0
     plateau = float(scene.material.c) * sum(
-        w * float(np.asarray(b.valid[i]).sum()) for i, w in enumerate(b.weights) if bonds_with_strain[i])
+        w * float(np.asarray(b.valid[i]).sum()) for i, w in enumerate(b.offset_weight) if bonds_with_strain[i])
     assert float(scene.energy(stretch(1.0))) == pytest.approx(plateau, rel=1e-9)
 
 
@@ -125,12 +126,13 @@ def test_packed_alive_round_trips_and_steps_as_the_boolean_mask(rng):
     b, mat = scene.model.bonds, scene.material
     mask = b.valid & (jax.random.uniform(jax.random.PRNGKey(2), b.valid.shape) > 0.3)
     words = b.pack(mask)
-    assert words.dtype == jnp.uint32 and words.shape == (b.n_words,) + b.valid.shape[1:]
+    assert isinstance(words, PackedMask)
+    assert words.words.dtype == jnp.uint32 and words.words.shape == (b.n_words,) + b.valid.shape[1:]
     assert bool(jnp.all(b.unpack(words) == mask))
     u = b.to_state(rng.normal(size=(scene.n_nodes, 2)) * 2e-4)
     f_bool, alive_bool = fused_force(u, b, mat, mask, k=10.0)
     f_bits, alive_bits = fused_force(u, b, mat, words, k=10.0)
-    assert alive_bits.dtype == jnp.uint32 and bool(jnp.all(b.unpack(alive_bits) == alive_bool))
+    assert isinstance(alive_bits, PackedMask) and bool(jnp.all(b.unpack(alive_bits) == alive_bool))
     assert bool(jnp.all(f_bits == f_bool))
     breakable = jax.random.uniform(jax.random.PRNGKey(3), b.valid.shape) > 0.5
     from pdjax.model.energy import surviving_bonds

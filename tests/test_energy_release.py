@@ -247,7 +247,7 @@ def test_release_rates_of_a_rigid_translation_and_of_a_square_root_opening(tmp_p
     assert json.loads(a.pop("spec")) == json.loads(b.pop("spec"))
     assert (a.pop("notch"), a.pop("notch_length")) == (attrs["notch"], attrs["notch_length"]) == ("slit", l0)
     assert b == a
-    assert again.model.kernel == scene.model.kernel and again.n_nodes == scene.n_nodes == 600
+    assert again.model.kernel.name == scene.model.kernel.name and again.n_nodes == scene.n_nodes == 600
 
     r = release_rates(path, scene=again)
     E, nu, _ = effective_young(attrs)

@@ -94,11 +94,14 @@ def test_no_bond_crosses_the_notch(m):
 
 
 def test_crossing_flags_match_positions(padded_scene):
+    """The SEN's crack-tip probe marks exactly the bonds whose ends lie on two sides of x2 = 0."""
+    from pdjax.dynamics.probes import LineTip
     b = padded_scene.model.bonds
     y = padded_scene.positions[:, 1]
-    nbr, valid, crossing = (np.asarray(a) for a in (b.neighbours, b.valid, b.crossing))
+    tip, = [p for p in padded_scene.model.probes if isinstance(p, LineTip)]
+    nbr, valid, crossing = (np.asarray(a) for a in (b.neighbours, b.valid, tip.crossing))
     expect = valid & (np.sign(y)[:, None] != np.sign(y[nbr]))
-    assert np.array_equal(crossing, expect)
+    assert np.array_equal(crossing, expect) and crossing.any()
 
 
 def test_stencil_and_padded_count_the_same_bonds(scene, padded_scene):

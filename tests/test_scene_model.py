@@ -27,10 +27,16 @@ def plate(loads=(), holes=(), cracks=(), mirror=None, failure=False, probes=(), 
                      layout=layout, **kw)
 
 
+def frame_dict(*args):
+    """``diagnostics.frame``'s series and node fields in one dict."""
+    series, nodes = diagnostics.frame(*args)
+    return {**series, **nodes}
+
+
 def run(scene, n_steps, dt=None, n_frames=1, fields=("u",)):
     dt = dt or 0.3 * pdjax.critical_time_step(scene.model)
     state = initial_state(scene.model)
-    frame = lambda m, s: diagnostics.frame(m, s, dt, True, fields)
+    frame = lambda m, s: frame_dict(m, s, dt, True, fields)
     return jax.jit(lambda s: rollout(scene.model, s, dt, n_steps // n_frames, n_frames, frame))(state)
 
 
@@ -223,7 +229,7 @@ def test_damage_is_the_broken_weight_fraction_on_both_layouts(rng):
     for scene in scenes:
         m = scene.model
         state = initial_state(m, u0=u)
-        f = diagnostics.frame(m, state, 1e-9, True, ("damage",))
+        f = frame_dict(m, state, 1e-9, True, ("damage",))
         out.append(np.asarray(f["damage"]))
     np.testing.assert_allclose(out[0], out[1], atol=1e-12)
     assert 0 < out[0].mean() < 1 and out[0].min() >= 0 and out[0].max() <= 1
@@ -234,7 +240,7 @@ def test_damage_is_the_broken_weight_fraction_on_both_layouts(rng):
     soft = np.abs(S) >= np.asarray(mat.critical_strain(b.sqrt_r))
     w = np.where(np.asarray(b.valid), np.asarray(b.coef), 0.0)
     np.testing.assert_allclose(out[1], (w * soft).sum(1) / w.sum(1), rtol=1e-12)
-    zero = diagnostics.frame(m, initial_state(m), 1e-9, True, ("damage",))
+    zero = frame_dict(m, initial_state(m), 1e-9, True, ("damage",))
     assert float(np.abs(np.asarray(zero["damage"])).max()) == 0.0
 
 
@@ -244,7 +250,7 @@ def test_probes_read_the_node_and_the_internal_forces_cancel(rng):
               Probe("left", "force", region=EDGE("left"))]
     scene = pdjax.build(plate(probes=probes))
     u = rng.normal(size=(scene.n_nodes, 2)) * 1e-7
-    f = diagnostics.frame(scene.model, initial_state(scene.model, u0=u), 1e-9, True, ("u",))
+    f = frame_dict(scene.model, initial_state(scene.model, u0=u), 1e-9, True, ("u",))
     n = int(np.argmin(np.sum((scene.positions - [0.0201, 0.0004]) ** 2, 1)))
     assert float(f["centre_u1"]) == u[n, 0] and float(f["centre_u2"]) == u[n, 1]
     L = np.asarray(scene.force(u)) * scene.volumes[:, None]

@@ -22,7 +22,7 @@ def noisy_plate(horizon=2.5e-3, failure=False):
 def growth(scene, state, dt, steps=600):
     model = scene.model
     end, _ = jax.jit(lambda s: rollout(model, s, jnp.asarray(dt), steps, 1))(state)
-    e = lambda s: diagnostics.frame(model, s, dt, snapshot=False)
+    e = lambda s: diagnostics.frame(model, s, dt, snapshot=False)[0]
     e1, e0 = e(end), e(state)
     return float(e1["kinetic_energy"] + e1["strain_energy"]) / float(e0["kinetic_energy"])
 

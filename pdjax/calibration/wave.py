@@ -46,7 +46,6 @@ import numpy as np
 
 from ..model.bonds import PaddedBonds, bond_weight
 from ..model.geometry import stencil_offsets
-from ..dynamics.loading import Loading
 from ..model.material import Material, influence_moment
 from ..model.precision import require_x64
 from ..dynamics.model import Model
@@ -116,16 +115,14 @@ def wave_cell(horizon: float, m: float, direction: str = "x", length: float | No
     r = np.linalg.norm(offsets, axis=1) * h
     unit = offsets / np.linalg.norm(offsets, axis=1)[:, None]
     full = lambda v: jnp.asarray(np.broadcast_to(v, (n_nodes, len(offsets))).copy(), jnp.float64)
-    pos = (np.stack([I, J], axis=1) + 0.5) * h
     bonds = PaddedBonds(
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.ones(nbr.shape, bool),
         coef=full(bond_weight(r, horizon, h, influence)), sqrt_r=full(np.sqrt(r)), inv_r=full(1.0 / r),
         unit=jnp.asarray(np.broadcast_to(unit, (n_nodes, len(offsets), 2)).copy(), jnp.float64),
-        crossing=jnp.zeros(nbr.shape, bool), near_line=jnp.zeros(n_nodes, bool), node_volume=jnp.full((n_nodes, 1), h * h, jnp.float64),
-        x1=jnp.asarray(pos[:, 0], jnp.float64))
+        node_volume=jnp.full((n_nodes, 1), h * h, jnp.float64))
     f64 = lambda v: jnp.asarray(v, jnp.float64)
     material = Material(f64(c), f64(beta), f64(rho), float(horizon), influence)
-    model = Model(bonds, material, Loading(), False, 10.0, "grad", 0.0, line_tip=False)
+    model = Model(bonds=bonds, material=material)
     cls = (I + sigma * J) % N
     s = ((cls + N // 2) % N - N // 2) * a
     normal = np.array([1.0, sigma]) / math.sqrt(1 + sigma * sigma)

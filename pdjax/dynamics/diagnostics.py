@@ -1,4 +1,4 @@
-"""Reduced frames computed at save times only: crack tip, softening zone, energies.
+"""Frames: the series and node fields computed at save times, inside the compiled loop.
 
 Definitions (paper, sections 2 and 6; docs/model.md):
 
@@ -6,27 +6,25 @@ Definitions (paper, sections 2 and 6; docs/model.md):
   ``|S| >= S_c(r)`` (broken bonds included);
 * failed bonds: bonds that broke irreversibly at ``|S| > k S_c`` (failure on);
 * damage: per node, the fraction of its bond weight that is softened or broken;
-* the SEN's crack tip ``l(t)`` (``model.line_tip``): the largest x1 over softening-zone
-  nodes within ``|x2| < eps`` of the line ``x2 = 0`` (``crack_tip``), and over nodes with a
-  softened bond crossing it (``centreline_tip``).  Before any such bond exists the tip is
-  the pre-crack tip (``model.crack_origin``).  It is a node coordinate, so it moves in steps
-  of ``h``.  Crack tips of any scene (the extreme points of the connected components of the
-  softening zone) are found on the host from the softening field (``cracks.py``);
-* probes: ``u`` and ``v`` of the node nearest a point; the resultant internal force on a
-  region, ``sum V L(u)`` (N/m, the force the rest of the body exerts on it);
 * kinetic energy ``K = 1/2 rho sum V |v|^2``; strain energy ``PD^eps(u)`` over live bonds;
   fracture energy: the energy ``coef * c (1 - exp(-k^2/2))`` each broken bond held when it
   broke (``g`` at ``k S_c``); external work ``W`` (stepper);
-* energy balance residual ``K + PD + fracture - W`` (zero up to time-discretisation error).
+* energy balance residual ``K + PD + fracture - W`` (zero up to time-discretisation error);
+* the probes a scene adds (``probes.py``: points, force resultants, the SEN's crack tip
+  along its crack line).
 
-Energies are those of the whole body, also for a mirrored half-domain scene.
+Energies are those of the whole body, also for a mirrored half-domain scene.  One ``frame``
+serves one device and a device mesh: the model's ``Domain`` says which arrays a part owns
+and how its sums join the others' (``domain.py``).
 """
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 
 from ..model.energy import energy_from_strain, softened_bonds
+from .probes import FrameView
 
 #: Node fields a snapshot may hold (``softening`` is in every frame).
 SNAPSHOT_FIELDS = ("u", "v", "damage", "softening", "failed")
@@ -38,44 +36,57 @@ def damage(bonds, soft):
     return bonds.node_weight(soft) / jnp.where(total > 0, total, 1.0)
 
 
-def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> dict:
-    """Series values (scalars), the softening zone (every frame, for the crack tips found on
-    the host) and, with ``snapshot``, the node fields named in ``fields`` (of ``u``, ``v``,
-    ``damage``, ``failed``: the failure set ``F(t)``, nodes with a bond broken at
-    ``|S| > k S_c``)."""
-    bonds, mat = model.bonds, model.material
-    S = bonds.bond_strain(state.u)
-    alive = model.alive_mask(state.alive)
+def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tuple[dict, dict]:
+    """``(series, nodes)``: the series (scalars of the whole body) and this part's node
+    fields: the softening zone (every frame, for the crack tips found on the host) and, with
+    ``snapshot``, the fields named in ``fields`` (of ``u``, ``v``, ``damage``, ``failed``: the
+    failure set ``F(t)``, nodes with a bond broken at ``|S| > k S_c``)."""
+    bonds, mat, domain = model.bonds, model.material, model.domain
+    own = domain.own
+    S = bonds.bond_strain(domain.extend(state.u))
+    alive = model.alive_mask(state.alive)  # over the part the bonds see
     soft = softened_bonds(S, bonds, mat, alive)
-    soft_node = bonds.node_any(soft)
-    strain = energy_from_strain(S, bonds, mat, alive)
-    kinetic = 0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2)
-    failed, fracture = broken_bonds(model, bonds.valid, alive, strain.dtype)
-    out = energy_series(model, state, dt, kinetic, strain, fracture, state.work, failed, jnp.sum(soft_node),
-                        jnp.all(jnp.isfinite(state.u)) & jnp.all(jnp.isfinite(state.v)))
-    out["softening"] = bonds.node_values(soft_node)
-    if model.line_tip:
-        out["crack_tip"] = jnp.max(jnp.where(soft_node & bonds.near_line, bonds.x1, model.crack_origin))
-        out["centreline_tip"] = jnp.max(jnp.where(bonds.node_any(soft & bonds.crossing), bonds.x1,
-                                                  model.crack_origin))
-    out.update(_probes(model, state))
+    soft_node = own(bonds.node_any(soft), 0)
+    own_valid = own(bonds.valid)
+    own_alive = None if alive is None else own(alive)
+    strain = domain.total(energy_from_strain(own(S), _with_valid(bonds, own_valid), mat, own_alive))
+    kinetic = domain.total(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
+    failed, fracture = broken_bonds(model, own_valid, own_alive, strain.dtype, domain.total)
+    bad = jnp.sum(~jnp.isfinite(state.u)) + jnp.sum(~jnp.isfinite(state.v))
+    series = energy_series(model, state, dt, kinetic, strain, fracture, domain.total(state.work), failed,
+                           domain.total(jnp.sum(soft_node)), domain.total(bad) == 0)
+    force = lambda: model.internal_force(state.u, state.alive) * bonds.node_volume
+    if any(p.needs_force for p in model.probes):  # one force evaluation for all force probes
+        f = force()
+        force = lambda: f
+    view = FrameView(model, state, soft, soft_node, force)
+    for probe in model.probes:
+        series.update(probe.series(view))
+    nodes = {"softening": domain.node_output(bonds, soft_node)}
     if snapshot:
         if "u" in fields:
-            out["u"] = bonds.from_state(state.u)
+            nodes["u"] = domain.vector_output(bonds, state.u)
         if "v" in fields:
-            out["v"] = bonds.from_state(state.v)
+            nodes["v"] = domain.vector_output(bonds, state.v)
         if "damage" in fields:
-            out["damage"] = bonds.node_values(damage(bonds, soft))
+            nodes["damage"] = domain.node_output(bonds, own(damage(bonds, soft), 0))
         if "failed" in fields:
-            failed_node = (bonds.node_any(bonds.valid & ~alive) if alive is not None
+            failed_node = (own(bonds.node_any(bonds.valid & ~alive), 0) if alive is not None
                            else jnp.zeros_like(soft_node))
-            out["failed"] = bonds.node_values(failed_node)
-    return out
+            nodes["failed"] = domain.node_output(bonds, failed_node)
+    return series, nodes
 
 
-def broken_bonds(model, valid, alive, dtype, total=jnp.sum):
+def _with_valid(bonds, valid):
+    """``bonds`` restricted to the own part's slots (the same layout on one device)."""
+    if valid is bonds.valid:
+        return bonds
+    return eqx.tree_at(lambda b: b.valid, bonds, valid)
+
+
+def broken_bonds(model, valid, alive, dtype, total=lambda x: x):
     """``(number of broken bonds, the energy they held when they broke)`` over ``valid``
-    slots (``total``: the sum, or a sum across shards)."""
+    slots (``total``: joins this part's sums with the other parts', ``Domain.total``)."""
     if alive is None:
         return jnp.zeros((), jnp.int32), jnp.zeros((), dtype)
     broken = valid & ~alive
@@ -93,23 +104,3 @@ def energy_series(model, state, dt, kinetic, strain, fracture, work, failed, sof
             "strain_energy": strain, "fracture_energy": fracture, "external_work": work,
             "energy_residual": kinetic + strain + fracture - work, "failed_bonds": failed,
             "softened_nodes": softened, "finite": finite}
-
-
-def _probes(model, state) -> dict:
-    """Probe values from the node arrays ``(N, 2)`` (layout-independent)."""
-    out = {}
-    bonds = model.bonds
-    kinds = {p.kind for p in model.probes}
-    if "point" in kinds:
-        u, v = bonds.from_state(state.u), bonds.from_state(state.v)
-    if "force" in kinds:  # one force evaluation for all force probes
-        f = bonds.from_state(model.internal_force(state.u, state.alive) * bonds.node_volume)
-    for probe in model.probes:
-        if probe.kind == "point":
-            for c in range(u.shape[1]):
-                out[f"{probe.name}_u{c + 1}"] = u[probe.index, c]
-                out[f"{probe.name}_v{c + 1}"] = v[probe.index, c]
-        else:
-            for c in range(f.shape[1]):
-                out[f"{probe.name}_f{c + 1}"] = jnp.sum(jnp.where(probe.mask, f[:, c], 0.0))
-    return out

@@ -68,8 +68,8 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
     # to each end) and the force (leaving minus arriving); one stacked output, one loop fusion
     sign = (1.0, 0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
     acc = [jnp.zeros_like(ue[0]) for _ in sign]
-    for b, ((dx, dy), (ex, ey), ir, sr, w) in enumerate(zip(bonds.offsets, bonds.units, bonds.inverse,
-                                                             bonds.roots, bonds.weights)):
+    for b, ((dx, dy), (ex, ey), ir, sr, w) in enumerate(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
+                                                             bonds.offset_sqrt_r, bonds.offset_weight)):
         for start in (True, False):  # the bond p -> p + d, then p - d -> p
             other = at(dx, dy) if start else at(-dx, -dy)
             (up, vp), (uq, vq) = ((ue, ve), (other[:2], other[2:])) if start else ((other[:2], other[2:]), (ue, ve))

@@ -103,21 +103,20 @@ class LocalExecution(Execution):
         return initial_state(self.model) if state is None else state
 
     def first_frame(self, xs, dt, fields):
-        frame = _first_frame(self.model, xs, dt, True, tuple(fields))
-        return frame, frame
+        return _first_frame(self.model, xs, dt, True, tuple(fields))
 
     def advance(self, xs, dt, n_steps, snapshot, fields):
-        xs, frame = _advance(self.model, xs, dt, n_steps, snapshot, tuple(fields))
-        return xs, frame, frame
+        xs, (series, nodes) = _advance(self.model, xs, dt, n_steps, snapshot, tuple(fields))
+        return xs, series, nodes
 
     def advance_series(self, xs, dt, n_steps, n_frames, fields):
         """One compiled program for all ``n_frames`` blocks, the frames stacked on the device."""
         return _advance_series(self.model, xs, dt, n_steps, n_frames)
 
     def unstack(self, frames):
-        host = jax.device_get(frames)  # one transfer for the whole batch
-        n = len(host["t"])
-        return [({k: v[i] for k, v in host.items()},) * 2 for i in range(n)]
+        series, nodes = jax.device_get(frames)  # one transfer for the whole batch
+        pick = lambda d, i: {k: v[i] for k, v in d.items()}
+        return [(pick(series, i), pick(nodes, i)) for i in range(len(series["t"]))]
 
     def gather(self, xs):
         return xs

@@ -18,6 +18,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..model.layout import STATE, field
 from .time_functions import TimeFunction
 
 
@@ -32,7 +33,7 @@ class BodyForce(eqx.Module):
 
     value: jnp.ndarray
     time: TimeFunction
-    profile: jnp.ndarray
+    profile: jnp.ndarray = field(shard=STATE)
     name: str = eqx.field(static=True, default="load")
 
     def __call__(self, t):
@@ -51,8 +52,8 @@ class Prescribed(eqx.Module):
 
     value: jnp.ndarray
     time: TimeFunction
-    profile: jnp.ndarray
-    mask: jnp.ndarray
+    profile: jnp.ndarray = field(shard=STATE)
+    mask: jnp.ndarray = field(shard=STATE)
     kind: str = eqx.field(static=True, default="velocity")
     name: str = eqx.field(static=True, default="bc")
 

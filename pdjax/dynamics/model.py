@@ -12,86 +12,70 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
-from ..model import energy as _energy
-from ..model.fused import fused_force
+from ..model.kernels import ForceKernel, GradKernel
+from ..model.layout import BONDS, STATE, BondLayout, PackedMask, boolean, field
 from ..model.material import Material
+from .domain import Domain, WholeDomain
 from .loading import Loading
 from .time_functions import RampHold
 
 
-class Probe(eqx.Module):
-    """A saved point or region history.
+class Model(eqx.Module):
+    """Built from named fields only (``Model(bonds=..., material=..., ...)``).
 
     Attributes:
-        name: series prefix (static).
-        kind: ``"point"`` (``u`` and ``v`` of the node nearest a point) or ``"force"``
-            (the resultant ``sum V L(u)`` of the internal force on a region, N/m) (static).
-        index: node number (point probes), int32; or None.
-        mask: ``(N,)`` node mask of the region (force probes), or None.
-    """
-
-    name: str = eqx.field(static=True)
-    kind: str = eqx.field(static=True)
-    index: Any = None
-    mask: Any = None
-
-
-class Model(eqx.Module):
-    """Attributes:
-        bonds: a bond layout (``PaddedBonds`` or ``StencilBonds``).
+        bonds: a bond layout (``model.layout.BondLayout``).
         material: ``Material`` (c, beta, rho are differentiable leaves).
         loading: ``Loading`` (values and time-function parameters are leaves).
+        kernel: the force kernel (``model.kernels``; default ``-grad PD / V``).
+        domain: the part of the body the program steps (default the whole body;
+            ``pdjax.parallel`` gives each shard its block).
         failure: whether bonds break irreversibly at ``|S| > k S_c`` (static).
         k: failure threshold factor (static).
-        kernel: ``"grad"`` (``-grad PD``) or ``"fused"`` (static).
-        crack_origin: x1 of the pre-crack tip on ``x2 = 0`` (the SEN's crack-tip series), m.
-        line_tip: compute the SEN's crack tip on the line ``x2 = 0`` at each save (static).
         breakable: bond-shaped mask of the bonds that may fail, or None (all of them).
         initial_velocity: state-shaped ``v(x, 0)``, m/s, or None (rest).
-        probes: tuple of ``Probe``.
+        probes: tuple of ``probes.Probe``: series added to every frame (the SEN's crack tip
+            along its crack line is one, ``probes.LineTip``).
     """
 
-    bonds: Any
-    material: Material
-    loading: Loading
-    failure: bool = eqx.field(static=True)
-    k: float = eqx.field(static=True)
-    kernel: str = eqx.field(static=True, default="grad")
-    crack_origin: float = eqx.field(static=True, default=0.0)
-    line_tip: bool = eqx.field(static=True, default=True)
-    breakable: Any = None
-    initial_velocity: Any = None
-    probes: tuple = ()
+    bonds: BondLayout = eqx.field(kw_only=True)
+    material: Material = eqx.field(kw_only=True)
+    loading: Loading = eqx.field(kw_only=True, default_factory=Loading)
+    kernel: ForceKernel = eqx.field(kw_only=True, default_factory=GradKernel)
+    domain: Domain = eqx.field(kw_only=True, default_factory=WholeDomain)
+    failure: bool = eqx.field(static=True, kw_only=True, default=False)
+    k: float = eqx.field(static=True, kw_only=True, default=10.0)
+    breakable: Any = field(shard=BONDS, kw_only=True, default=None)
+    initial_velocity: Any = field(shard=STATE, kw_only=True, default=None)
+    probes: tuple = eqx.field(kw_only=True, default=())
 
     def internal_force(self, u, alive=None, material: Material | None = None):
-        """``L(u)`` in the state shape, N/m^3, with the configured kernel."""
+        """``L(u)`` on this part's nodes, in its state shape, N/m^3."""
         material = material or self.material
-        if self.kernel == "fused":
-            return fused_force(u, self.bonds, material, alive)
-        return _energy.internal_force(u, self.bonds, material, alive)
+        return self.domain.own(self.kernel.force(self.domain.extend(u), self.bonds, material, alive))
 
     def initial_alive(self):
-        """Every bond intact, in the form the kernel carries: packed bits
-        (``StencilBonds.pack``) for the fused kernel, the boolean mask otherwise; None when
-        failure is off."""
+        """Every bond intact, in the form the kernel carries; None when failure is off."""
         if not self.failure:
             return None
-        return self.bonds.pack(self.bonds.valid) if self.kernel == "fused" else self.bonds.valid
+        return self.kernel.carry(self.bonds, self.bonds.valid)
 
     def alive_mask(self, alive):
-        """The boolean ``(B, nx, ny)`` mask of a carried ``alive`` (packed or not; None stays None)."""
-        if alive is None or alive.dtype == jnp.bool_:
-            return alive
-        return self.bonds.unpack(alive)
+        """The boolean bond mask of a carried ``alive`` (None stays None)."""
+        return boolean(self.bonds, alive)
 
     def carried_alive(self, alive):
-        """``alive`` (packed or boolean, e.g. from an older checkpoint) in the carried form."""
-        if alive is None or self.kernel != "fused" or alive.dtype != jnp.bool_:
-            return alive
-        return self.bonds.pack(alive)
+        """A failure mask read from a checkpoint in the form the kernel carries: the file
+        holds a ``PackedMask``'s words (uint32) or, from pdjax 0.2, a boolean mask."""
+        if alive is None:
+            return None
+        alive = np.asarray(alive)
+        if alive.dtype == np.uint32:
+            return PackedMask(jnp.asarray(alive))
+        return self.kernel.carry(self.bonds, jnp.asarray(alive))
 
     def force_and_failure(self, u, alive, material: Material | None = None):
         """``(L(u), alive')``: the irreversible failure test at ``u`` then the force over the
@@ -99,11 +83,9 @@ class Model(eqx.Module):
         material = material or self.material
         if not self.failure:
             return self.internal_force(u, alive, material), alive
-        if self.kernel == "fused":
-            return fused_force(u, self.bonds, material, alive, k=self.k, breakable=self.breakable)
-        S = self.bonds.bond_strain(u)
-        alive = _energy.surviving_bonds(S, self.bonds, material, alive, self.k, self.breakable)
-        return self.internal_force(u, alive, material), alive
+        f, alive = self.kernel.force_and_failure(self.domain.extend(u), self.bonds, material, alive, self.k,
+                                                 self.breakable)
+        return self.domain.own(f), alive
 
     def ramp_loads(self) -> list:
         """Indices of the body forces that ramp and hold (the paper's load form)."""
@@ -144,5 +126,6 @@ class Model(eqx.Module):
         return eqx.tree_at(lambda t: (t.material, t.loading), self, (mat, load))
 
     def body_force(self, t):
-        """``b(x, t)`` in the state shape, N/m^3."""
-        return jnp.zeros(self.bonds.state_shape, jnp.asarray(self.material.c).dtype) + self.loading.body_force(t)
+        """``b(x, t)`` in this part's state shape, N/m^3."""
+        return (jnp.zeros(self.domain.state_shape(self.bonds), jnp.asarray(self.material.c).dtype)
+                + self.loading.body_force(t))

@@ -25,17 +25,7 @@ from ..model.energy import strain_energy
 def _gershgorin_lambda(model) -> float:
     b, mat = model.bonds, model.material
     cb2 = 2.0 * float(mat.c) * float(mat.beta)
-    if hasattr(b, "offsets"):
-        # every half-stencil bond touches an interior node twice (as p and as p + d)
-        rows = np.zeros(2)
-        for (ex, ey), w, ir in zip(b.units, b.weights, b.inverse):
-            k = cb2 * w * ir
-            rows += 2 * 2 * k * np.array([abs(ex) * (abs(ex) + abs(ey)), abs(ey) * (abs(ex) + abs(ey))])
-        return float(rows.max()) / b.node_volume
-    e = np.abs(np.asarray(b.unit))
-    k = cb2 * 2.0 * np.asarray(b.coef) * np.asarray(b.inv_r) * np.asarray(b.valid)
-    rows = np.stack([(2 * k * e[..., a] * e.sum(-1)).sum(1) for a in (0, 1)], -1)
-    return float((rows / np.asarray(b.node_volume)).max())
+    return b.gershgorin_bound(lambda w, inv_r: cb2 * w * inv_r)
 
 
 def _power_lambda(model, iterations: int, seed: int) -> float:

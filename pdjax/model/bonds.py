@@ -1,28 +1,8 @@
-"""Bond layouts.  A layout owns the bonds of a body and the shape of its state arrays.
-
-Every layout offers the same small interface, which the energy, the stepper and the
-diagnostics use without knowing which layout they hold:
-
-* ``bond_strain(u)``: the linearised bond strain ``S = (u(y)-u(x)).e / |y-x|`` (paper
-  eq. 2.1) for every bond slot, an array of the layout's bond shape;
-* ``coef``, ``sqrt_r``: broadcastable to the bond shape; ``coef`` is the weight of
-  ``g(sqrt(r) S)`` in the discrete energy ``PD = sum coef * g(sqrt(r) S)``;
-* ``valid``: bond-shaped mask of slots that hold a bond;
-* ``crossing``: bond-shaped mask of bonds that cross the line ``x2 = 0``; ``near_line``:
-  node mask (state shape, no component axis) of ``|x2| < eps``;
-* ``node_any(mask)``: per-node "any bond of this node is in ``mask``", in state shape;
-  ``node_sum(t)``: per-node sum of a bond-shaped field over the node's bonds;
-  ``bond_weight``: the bond-shaped weight that damage fractions use, ``node_weight(mask)``
-  its per-node sum over the bonds in ``mask``;
-* ``to_state(u)`` / ``from_state(s)``: between ``(N, 2)`` node arrays and the state shape;
-  ``node_values(f)``: a per-node field of the state shape (no component axis) to ``(N,)``;
-* ``node_volume``: broadcastable to the state shape; ``x1``: node x1 coordinates, state shape
-  without the component axis.
-
-This module holds the general layout, ``PaddedBonds``: a neighbour table of static
-capacity ``K`` with a mask, over the ``N`` nodes.  Each pair appears in the rows of both
-of its nodes, as in ``PD^eps = int_D int_H |y-x| W dy dx``.  The grid-stencil layout is in
-``stencil.py``.
+"""The padded bond layout, ``PaddedBonds``: a neighbour table of static capacity ``K`` with
+a mask, over the ``N`` nodes (the general reference layout; the interface is
+``layout.BondLayout``, the grid-stencil layout is ``stencil.py``).  Each pair appears in
+the rows of both of its nodes, as in ``PD^eps = int_D int_H |y-x| W dy dx``.  Also here:
+the bond table of a grid and the weight of one bond, which both layouts build from.
 """
 
 from __future__ import annotations
@@ -32,11 +12,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .geometry import Grid, Notch, partial_area, stencil_offsets
+from .layout import BondLayout
 from .material import influence_value
 
 
-class PaddedBonds(eqx.Module):
-    """Neighbour table ``(N, K)`` with a mask (the reference layout)."""
+class PaddedBonds(BondLayout):
+    """Neighbour table ``(N, K)`` with a mask (the reference layout).  State arrays are
+    ``(N, 2)``, node arrays ``(N,)``, bond arrays ``(N, K)``."""
 
     neighbours: jnp.ndarray  # (N, K) int32; a free slot points at the node itself
     valid: jnp.ndarray  # (N, K) bool
@@ -44,10 +26,7 @@ class PaddedBonds(eqx.Module):
     sqrt_r: jnp.ndarray  # (N, K)
     inv_r: jnp.ndarray  # (N, K)
     unit: jnp.ndarray  # (N, K, 2) e = (x_j - x_i)/|x_j - x_i|
-    crossing: jnp.ndarray  # (N, K) bool
-    near_line: jnp.ndarray  # (N,) bool
     node_volume: jnp.ndarray  # (N, 1)
-    x1: jnp.ndarray  # (N,)
 
     @property
     def capacity(self) -> int:
@@ -58,8 +37,11 @@ class PaddedBonds(eqx.Module):
         return (self.neighbours.shape[0], 2)
 
     @property
+    def dim(self) -> int:
+        return 2
+
+    @property
     def energy_scale(self) -> float:
-        """Full-body energies over the integrated part's (1: the whole body)."""
         return 1.0
 
     def to_state(self, u):
@@ -68,8 +50,14 @@ class PaddedBonds(eqx.Module):
     def from_state(self, s):
         return s
 
+    def to_nodes(self, values):
+        return jnp.asarray(values)
+
     def node_values(self, field):
         return field
+
+    def component(self, s, c: int):
+        return s[:, c]
 
     def bond_strain(self, u):
         du = u[self.neighbours] - u[:, None, :]
@@ -86,13 +74,29 @@ class PaddedBonds(eqx.Module):
         return jnp.where(self.valid, self.coef, 0.0)
 
     def node_weight(self, mask):
-        """Per node: the ``bond_weight`` of its bonds in the bond-shaped ``mask``."""
         return self.node_sum(jnp.where(mask, self.bond_weight, 0.0))
 
     @property
     def n_bonds(self) -> int:
-        """Number of unique bonds (pairs)."""
         return int(np.asarray(self.valid).sum()) // 2
+
+    def bonds_between(self, grid, fixed):
+        I, J = grid.active_index
+        own = fixed[I, J]
+        return ~own[:, None] & ~own[np.asarray(self.neighbours)]
+
+    def bonds_crossing(self, grid, line_y: float):
+        y = grid.positions[:, 1] - line_y
+        nbr = np.asarray(self.neighbours)
+        return ((y[:, None] < 0) != (y[nbr] < 0)) & np.asarray(self.valid)
+
+    def gershgorin_bound(self, stiffness) -> float:
+        """Each pair is stored at both nodes: the row sum of component ``a`` at node ``i`` is
+        ``sum_j 2 k_ij |e_a| (|e_x| + |e_y|)``."""
+        e = np.abs(np.asarray(self.unit))
+        k = stiffness(2.0 * np.asarray(self.coef), np.asarray(self.inv_r)) * np.asarray(self.valid)
+        rows = np.stack([(2 * k * e[..., a] * e.sum(-1)).sum(1) for a in (0, 1)], -1)
+        return float((rows / np.asarray(self.node_volume)).max())
 
 
 def grid_bond_table(grid: Grid, horizon: float, influence: str, notches: tuple[Notch, ...]):
@@ -131,9 +135,8 @@ def bond_weight(r, horizon: float, h: float, influence: str):
 
 
 def padded_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Notch, ...] = (),
-                 dtype=jnp.float64, line_y: float = 0.0) -> PaddedBonds:
-    """Build the padded neighbour table of a grid body (capacity = full stencil size);
-    ``line_y`` places the line of the crossing and near-line masks."""
+                 dtype=jnp.float64) -> PaddedBonds:
+    """Build the padded neighbour table of a grid body (capacity = full stencil size)."""
     offsets, valid = grid_bond_table(grid, horizon, influence, notches)
     I, J = grid.active_index
     N = len(I)
@@ -149,12 +152,9 @@ def padded_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Notc
         nbr[:, k] = np.where(ok[:, k], index[I2, J2], np.arange(N))
     r = np.linalg.norm(offsets, axis=1) * grid.h
     unit = offsets / np.linalg.norm(offsets, axis=1)[:, None]
-    y = grid.positions[:, 1] - line_y
-    cross = (y[:, None] < 0) != (y[nbr] < 0)
     f = lambda a: jnp.asarray(np.broadcast_to(a, (N, K)).copy(), dtype)
     return PaddedBonds(
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.asarray(ok),
         coef=f(bond_weight(r, horizon, grid.h, influence)), sqrt_r=f(np.sqrt(r)), inv_r=f(1.0 / r),
         unit=jnp.asarray(np.broadcast_to(unit, (N, K, 2)).copy(), dtype),
-        crossing=jnp.asarray(cross & ok), near_line=jnp.asarray(np.abs(y) < horizon), node_volume=jnp.full((N, 1), grid.h**2, dtype),
-        x1=jnp.asarray(grid.positions[:, 0], dtype))
+        node_volume=jnp.full((N, 1), grid.h**2, dtype))

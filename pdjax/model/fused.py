@@ -13,14 +13,16 @@ working set is a few grid rows, so its rate does not fall when the grid leaves t
 two thirds of its rate at 0.625 mm).  With the per-offset constants folded in, a bond costs
 ``z = du . a_b``, one ``exp`` and the accumulation (``Material.well_slope``).
 
-The failure mask travels packed (``StencilBonds.pack``), one bit per bond; a mask given as a
-boolean ``(B, nx, ny)`` array is packed on entry and returned unpacked.  The result equals
+The failure mask travels packed (``StencilBonds.pack``, a ``PackedMask``), one bit per bond;
+a mask given as a boolean ``(B, nx, ny)`` array is read as it is and returned boolean.  The result equals
 ``energy.internal_force`` (``-grad PD / V``) to round-off; ``tests/test_energy.py`` pins it.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+
+from .layout import PackedMask
 
 
 def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
@@ -35,7 +37,8 @@ def _offset_constants(bonds, material):
     root_beta = jnp.sqrt(material.beta)
     scale = 2.0 * material.c * root_beta / bonds.node_volume
     out = []
-    for (dx, dy), (ex, ey), ir, sr, w in zip(bonds.offsets, bonds.units, bonds.inverse, bonds.roots, bonds.weights):
+    for (dx, dy), (ex, ey), ir, sr, w in zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
+                                             bonds.offset_sqrt_r, bonds.offset_weight):
         a = sr * ir * root_beta
         c = (w * sr * ir) * scale
         out.append((dx, dy, ex * a, ey * a, c * ex, c * ey))
@@ -45,12 +48,12 @@ def _offset_constants(bonds, material):
 def fused_force(u, bonds, material, alive=None, k: float | None = None, breakable=None):
     """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not).
 
-    ``alive`` is a packed ``(W, nx, ny)`` uint32 mask or a boolean ``(B, nx, ny)`` one
-    (default: every valid bond), read as it is.  With ``k``, also applies irreversible failure
+    ``alive`` is a ``PackedMask`` or a boolean ``(B, nx, ny)`` mask (default: every valid
+    bond), read as it is.  With ``k``, also applies irreversible failure
     in the same pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds
     outside ``breakable`` exempt) before the force, and returns ``(force, alive)`` with
     ``alive`` in the form it was given."""
-    boolean = alive is None or alive.dtype == jnp.bool_
+    packed = isinstance(alive, PackedMask)
     on_at = _mask_views(bonds, bonds.valid if alive is None else alive)
     fixed_at = None if k is None or breakable is None else _mask_views(bonds, breakable)
     ue = bonds.extend(u)
@@ -82,13 +85,14 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     if k is None:
         return force
     survivors = jnp.stack(survivors)
-    return force, (survivors if boolean else bonds.pack(survivors))
+    return force, (bonds.pack(survivors) if packed else survivors)
 
 
 def _mask_views(bonds, mask):
-    """``on(b, dx, dy)``: offset ``b``'s slot of a bond mask (packed bits or boolean) at
+    """``on(b, dx, dy)``: offset ``b``'s slot of a bond mask (a ``PackedMask`` or boolean) at
     ``p + (dx, dy)``, False beyond the grid."""
+    if isinstance(mask, PackedMask):
+        at = bonds.padded_views(mask.words)
+        return lambda b, dx, dy: ((at(dx, dy)[b // 32] >> (b % 32)) & 1) == 1
     at = bonds.padded_views(mask)
-    if mask.dtype == jnp.bool_:
-        return lambda b, dx, dy: at(dx, dy)[b]
-    return lambda b, dx, dy: ((at(dx, dy)[b // 32] >> (b % 32)) & 1) == 1
+    return lambda b, dx, dy: at(dx, dy)[b]

@@ -28,22 +28,24 @@ import numpy as np
 
 from .bonds import valid_bonds, bond_weight
 from .geometry import Grid, Notch, stencil_offsets
+from .layout import BONDS, HOST, BondLayout, PackedMask, field
 
 
-class StencilBonds(eqx.Module):
-    """Half-stencil bonds of a grid body (optionally its mirrored upper half)."""
+class StencilBonds(BondLayout):
+    """Half-stencil bonds of a grid body (optionally its mirrored upper half).
 
-    valid: jnp.ndarray  # (B, nx, ny) bool, over the bond grid (ghost rows included)
+    The per-offset constants are Python floats, one per offset ``b`` in the order of
+    ``offsets``: ``offset_sqrt_r`` (``sqrt(r)``), ``offset_inv_r`` (``1/r``), ``offset_unit``
+    (``e``) and ``offset_weight`` (``2 J/(eps^3 pi) h^4 Vbar``, the unshared ``coef``)."""
+
+    valid: jnp.ndarray = field(shard=BONDS)  # (B, nx, ny) bool, over the bond grid (ghost rows included)
     share: jnp.ndarray  # (B, 1, ny) 1, or 1/2 for bonds crossing a mirror line
-    crossing: jnp.ndarray  # (B, 1, ny) bool: the bond crosses x2 = 0
-    near_line: jnp.ndarray  # (1, ny - ghost_rows) bool: |x2| < eps
-    x1: jnp.ndarray  # (nx, ny - ghost_rows) node x1, m
-    index: jnp.ndarray  # (2, N) int32 state-grid indices (i, j) of the N nodes
+    index: jnp.ndarray = field(shard=HOST)  # (2, N) int32 state-grid indices (i, j) of the N nodes
     offsets: tuple = eqx.field(static=True)  # ((dx, dy), ...)
-    weights: tuple = eqx.field(static=True)  # 2 J/(eps^3 pi) h^4 Vbar, per offset
-    roots: tuple = eqx.field(static=True)  # sqrt(r)
-    units: tuple = eqx.field(static=True)  # (ex, ey)
-    inverse: tuple = eqx.field(static=True)  # 1/r
+    offset_weight: tuple = eqx.field(static=True)
+    offset_sqrt_r: tuple = eqx.field(static=True)
+    offset_unit: tuple = eqx.field(static=True)
+    offset_inv_r: tuple = eqx.field(static=True)
     h: float = eqx.field(static=True)
     dtype: str = eqx.field(static=True)
     ghost_rows: int = eqx.field(static=True, default=0)
@@ -66,6 +68,10 @@ class StencilBonds(eqx.Module):
         return (2, self.nx, self.ny - self.ghost_rows)
 
     @property
+    def dim(self) -> int:
+        return 2
+
+    @property
     def node_volume(self) -> float:
         return self.h**2
 
@@ -76,11 +82,11 @@ class StencilBonds(eqx.Module):
 
     @property
     def coef(self):
-        return jnp.asarray(self.weights, self.dtype)[:, None, None] * self.share
+        return jnp.asarray(self.offset_weight, self.dtype)[:, None, None] * self.share
 
     @property
     def sqrt_r(self):
-        return jnp.asarray(self.roots, self.dtype)[:, None, None]
+        return jnp.asarray(self.offset_sqrt_r, self.dtype)[:, None, None]
 
     @property
     def n_bonds(self) -> int:
@@ -97,6 +103,14 @@ class StencilBonds(eqx.Module):
     def node_values(self, field):
         """A per-node field ``(nx, ny)`` to ``(N,)``."""
         return field[self.index[0], self.index[1]]
+
+    def to_nodes(self, values):
+        """``(N,)`` node values to the ``(nx, ny)`` node grid (zero in empty cells)."""
+        values = jnp.asarray(values)
+        return jnp.zeros(self.state_shape[1:], values.dtype).at[self.index[0], self.index[1]].set(values)
+
+    def component(self, s, c: int):
+        return s[c]
 
     def extend(self, u):
         """The state with its ghost rows: mirror images ``(u1, -u2)`` below ``x2 = 0``."""
@@ -142,7 +156,7 @@ class StencilBonds(eqx.Module):
         """32-bit words per node of a packed bond mask (``pack``)."""
         return -(-len(self.offsets) // 32)
 
-    def pack(self, mask):
+    def pack(self, mask) -> PackedMask:
         """A bond-shaped boolean mask ``(B, nx, ny)`` as bits: ``(W, nx, ny)`` uint32, bit
         ``b % 32`` of word ``b // 32`` for offset ``b``.  The fused kernel keeps ``alive`` this
         way: 4 bytes per node for m = 4 instead of 22, read and written once per step."""
@@ -152,17 +166,18 @@ class StencilBonds(eqx.Module):
             for b in range(32 * w, min(len(self.offsets), 32 * w + 32)):
                 acc = acc | (mask[b].astype(jnp.uint32) << (b % 32))
             words.append(acc)
-        return jnp.stack(words)
+        return PackedMask(jnp.stack(words))
 
-    def unpack(self, words):
+    def unpack(self, mask: PackedMask):
         """Inverse of ``pack``: the ``(B, nx, ny)`` boolean mask."""
+        words = mask.words
         return jnp.stack([((words[b // 32] >> (b % 32)) & 1).astype(bool) for b in range(len(self.offsets))])
 
     def bond_strain(self, u):
         ue = self.extend(u)
         views = self.neighbour_views(ue)
         return jnp.stack([((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
-                          for v, (ex, ey), ir in zip(views, self.units, self.inverse)])
+                          for v, (ex, ey), ir in zip(views, self.offset_unit, self.offset_inv_r)])
 
     def shift_back(self, t, b: int):
         """``t(q - d_b)`` for a bond-grid field ``t`` (..., nx, ny): moves a bond value from
@@ -188,7 +203,7 @@ class StencilBonds(eqx.Module):
     def bond_weight(self):
         """Bond-shaped weight of each stored bond for damage (its ``J Vbar`` weight, zero for
         empty slots; no mirror share, so a node near the mirror line counts its real bonds)."""
-        return jnp.asarray(self.weights, self.dtype)[:, None, None] * self.valid
+        return jnp.asarray(self.offset_weight, self.dtype)[:, None, None] * self.valid
 
     def node_weight(self, mask):
         """Per state node: the ``bond_weight`` of its bonds (both ends) in the bond-shaped
@@ -196,7 +211,7 @@ class StencilBonds(eqx.Module):
         mask = mask & self.valid
         at = self.padded_views(mask)
         out = jnp.zeros(mask.shape[1:], self.dtype)
-        for b, ((dx, dy), w) in enumerate(zip(self.offsets, self.weights)):
+        for b, ((dx, dy), w) in enumerate(zip(self.offsets, self.offset_weight)):
             out = out + w * (mask[b].astype(self.dtype) + at(-dx, -dy)[b].astype(self.dtype))
         return self.rows(out)
 
@@ -208,21 +223,43 @@ class StencilBonds(eqx.Module):
             out = out | at(-dx, -dy)[b]
         return self.rows(out)
 
+    def bonds_between(self, grid, fixed):
+        f = fixed[:, grid.ny - self.ny:]  # the bond grid's rows (ghost rows are real lower rows)
+        nx, ny = f.shape
+        R = self.reach
+        fp = np.pad(f, ((R, R), (0, R)))  # half-stencil offsets have dy >= 0
+        return np.stack([~f & ~fp[R + dx:R + dx + nx, dy:dy + ny] for dx, dy in self.offsets])
+
+    def bonds_crossing(self, grid, line_y: float):
+        """``(B, 1, ny)``: a horizontal line cuts the same bonds in every column."""
+        ys = grid.ys[grid.ny - self.ny:] - line_y
+        rows = np.arange(self.ny)
+        return np.stack([((ys < 0) & (rows + dy < self.ny) & (np.roll(ys, -dy) > 0))[None, :]
+                         for _, dy in self.offsets])
+
+    def gershgorin_bound(self, stiffness) -> float:
+        """Every half-stencil bond touches an interior node twice (as ``p`` and as ``p + d``):
+        the row sum of component ``x`` is ``sum_b 2 * 2 k_b |e_x| (|e_x| + |e_y|)``."""
+        rows = np.zeros(2)
+        for (ex, ey), w, ir in zip(self.offset_unit, self.offset_weight, self.offset_inv_r):
+            k = stiffness(w, ir)
+            rows += 2 * 2 * k * np.array([abs(ex) * (abs(ex) + abs(ey)), abs(ey) * (abs(ex) + abs(ey))])
+        return float(rows.max()) / self.node_volume
+
 
 def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Notch, ...] = (),
                   dtype=jnp.float64, mirror: bool = False, line_y: float = 0.0) -> StencilBonds:
     """Build the half-stencil layout of a grid body.
 
-    ``line_y`` is the line ``x2 = line_y`` of the crossing and near-line masks (the mirror
-    line, or the SEN's crack line).  With ``mirror``, the grid must be symmetric about it with
-    an even number of rows; the layout then covers the upper half (see the module docstring)."""
+    With ``mirror``, the grid must be symmetric about the line ``x2 = line_y`` with an even
+    number of rows; the layout then covers the upper half (see the module docstring)."""
     m = horizon / grid.h
     offsets = stencil_offsets(m, half=True)
     valid = valid_bonds(grid, offsets, notches)
-    ys = grid.ys - line_y
     act = grid.active
-    G, start = 0, 0
+    G = 0
     if mirror:
+        ys = grid.ys - line_y
         if grid.ny % 2 or abs(ys[0] + ys[-1]) > 1e-9 * grid.h:
             raise ValueError(f"a mirrored layout needs a grid symmetric about x2 = {line_y:g} m")
         G = int(np.ceil(m))
@@ -231,23 +268,20 @@ def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Not
         dys = offsets[:, 1]
         rows = np.arange(valid.shape[2])
         valid &= ~((rows[None, :] < G) & (rows[None, :] + dys[:, None] < G))[:, None, :]
-        ys, act = ys[start:], act[:, start:]
-    nyb = len(ys)
+        act = act[:, start:]
     norm = np.linalg.norm(offsets, axis=1)
     r = norm * grid.h
-    crossing = np.stack([((ys < 0) & (np.arange(nyb) + dy < nyb) & (np.roll(ys, -dy) > 0))[None, :]
-                         for _, dy in offsets])
-    share = np.where(crossing & bool(mirror), 0.5, 1.0)
-    state_ys = ys[G:]
-    X = np.broadcast_to(grid.xs[:, None], (grid.nx, len(state_ys)))
     I, J = np.nonzero(act[:, G:])
-    return StencilBonds(
-        valid=jnp.asarray(valid), share=jnp.asarray(share, dtype), crossing=jnp.asarray(crossing),
-        near_line=jnp.asarray(np.abs(state_ys) < horizon)[None, :], x1=jnp.asarray(X, dtype),
+    bonds = StencilBonds(
+        valid=jnp.asarray(valid), share=jnp.ones((len(offsets), 1, valid.shape[2]), dtype),
         index=jnp.asarray(np.stack([I, J]), jnp.int32),
         offsets=tuple((int(dx), int(dy)) for dx, dy in offsets),
-        weights=tuple(float(w) for w in 2.0 * bond_weight(r, horizon, grid.h, influence)),
-        roots=tuple(float(s) for s in np.sqrt(r)),
-        units=tuple((float(dx / n), float(dy / n)) for (dx, dy), n in zip(offsets, norm)),
-        inverse=tuple(float(1.0 / x) for x in r), h=float(grid.h), dtype=jnp.dtype(dtype).name,
+        offset_weight=tuple(float(w) for w in 2.0 * bond_weight(r, horizon, grid.h, influence)),
+        offset_sqrt_r=tuple(float(s) for s in np.sqrt(r)),
+        offset_unit=tuple((float(dx / n), float(dy / n)) for (dx, dy), n in zip(offsets, norm)),
+        offset_inv_r=tuple(float(1.0 / x) for x in r), h=float(grid.h), dtype=jnp.dtype(dtype).name,
         ghost_rows=G)
+    if mirror:  # bonds crossing the mirror line carry half their weight
+        share = np.where(bonds.bonds_crossing(grid, line_y), 0.5, 1.0)
+        bonds = eqx.tree_at(lambda b: b.share, bonds, jnp.asarray(share, dtype))
+    return bonds

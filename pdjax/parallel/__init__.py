@@ -2,9 +2,9 @@
 GPUs, or several processes (``jax.distributed``).  See docs/sharding.md."""
 
 from .devices import initialize, resolve, use_cpu_devices
-from .domain import ShardModel, ShardPlan
+from .domain import ShardDomain, ShardPlan
 from .parts import part_path, read_parts
-from .stepping import advance, first_frame, force, frame, initial_state, rollout
+from .stepping import advance, first_frame, force, initial_state, rollout
 
-__all__ = ["ShardModel", "ShardPlan", "advance", "first_frame", "force", "frame", "initial_state",
+__all__ = ["ShardDomain", "ShardPlan", "advance", "first_frame", "force", "initial_state",
            "initialize", "resolve", "rollout", "use_cpu_devices"]

@@ -39,9 +39,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from ..dynamics.model import Model, Probe
+from ..dynamics.domain import Domain
+from ..dynamics.model import Model
 from ..dynamics.stepper import State
-from ..model.fused import fused_force
+from ..model import layout
 from ..model.stencil import StencilBonds
 from . import devices as _devices
 
@@ -52,25 +53,22 @@ NODES = P(AXIS, None)
 REPLICATED = P()
 
 
-class ShardModel(Model):
-    """A ``Model`` whose array leaves are one shard's: own-block state-shaped leaves, the
-    extended block's bond-shaped leaves.  Inside ``shard_map`` it steps with
-    ``stepper.step`` unchanged: only the force (halo exchange, fused kernel on the extended
-    block) and the body force's shape differ.
+class ShardDomain(Domain):
+    """One shard's block of grid columns (inside ``shard_map``): the bonds see the block and
+    ``R`` halo columns each side, sent by the neighbouring shards; sums and maxima join
+    across the mesh.  The ``Model`` steps with ``stepper.step`` unchanged.
 
     Attributes (static):
         halo: ``R``, columns of halo on each side.
         block: ``nb``, own columns per shard.
         shards: ``n``, the mesh size.
-        probe_masks: per probe, an own-block node mask ``(nb, ny)`` (point probes: one node).
     """
 
-    halo: int = eqx.field(static=True, default=0)
-    block: int = eqx.field(static=True, default=0)
-    shards: int = eqx.field(static=True, default=1)
-    probe_masks: tuple = ()
+    halo: int = eqx.field(static=True)
+    block: int = eqx.field(static=True)
+    shards: int = eqx.field(static=True)
 
-    def exchange(self, x):
+    def extend(self, x):
         """``x`` (own block along axis 1) with ``R`` halo columns on each side from the
         neighbouring shards (zeros beyond the grid): two ``ppermute``s."""
         R, n = self.halo, self.shards
@@ -88,24 +86,43 @@ class ShardModel(Model):
         """The own columns of an extended-block array."""
         return jax.lax.slice_in_dim(x, self.halo, self.halo + self.block, axis=axis)
 
-    def internal_force(self, u, alive=None, material=None):
-        material = material or self.material
-        return self.own(fused_force(self.exchange(u), self.bonds, material, alive))
+    def total(self, x):
+        return jax.lax.psum(x, AXIS)
 
-    def force_and_failure(self, u, alive, material=None):
-        material = material or self.material
-        if not self.failure:
-            return self.internal_force(u, alive, material), alive
-        f, alive = fused_force(self.exchange(u), self.bonds, material, alive, k=self.k,
-                               breakable=self.breakable)
-        return self.own(f), alive
+    def largest(self, x):
+        return jax.lax.pmax(x, AXIS)
 
-    @property
-    def state_shape(self) -> tuple:
-        return (2, self.block, self.bonds.ny - self.bonds.ghost_rows)
+    def state_shape(self, bonds) -> tuple:
+        shape = list(bonds.state_shape)
+        shape[1] = self.block
+        return tuple(shape)
 
-    def body_force(self, t):
-        return jnp.zeros(self.state_shape, jnp.asarray(self.material.c).dtype) + self.loading.body_force(t)
+    def node_output(self, bonds, field):
+        return field
+
+    def vector_output(self, bonds, s):
+        return jnp.moveaxis(s, 0, -1)
+
+
+def leaf_kinds(tree) -> list:
+    """Per array leaf of ``tree`` (in ``jax.tree_util`` order), how a sharded run splits it:
+    the ``shard`` declared on the innermost field on its path (``model.layout.field``), or
+    None (replicated)."""
+    def kind(path):
+        obj, found = tree, None
+        for key in path:
+            if isinstance(key, jax.tree_util.GetAttrKey):
+                if dataclasses.is_dataclass(obj):
+                    decl = {f.name: f for f in dataclasses.fields(obj)}.get(key.name)
+                    if decl is not None and "shard" in decl.metadata:
+                        found = decl.metadata["shard"]
+                obj = getattr(obj, key.name)
+            elif isinstance(key, jax.tree_util.SequenceKey):
+                obj = obj[key.idx]
+            elif isinstance(key, jax.tree_util.DictKey):
+                obj = obj[key.key]
+        return found
+    return [kind(path) for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]]
 
 
 class ShardPlan:
@@ -173,57 +190,46 @@ class ShardPlan:
         return jax.make_array_from_callback(host.shape, NamedSharding(self.mesh, spec), lambda i: host[i])
 
     # -- the sharded model ---------------------------------------------------------------
-    def _shard_model(self, model: Model) -> ShardModel:
-        bonds = model.bonds
-        masks, probes = [], []
-        for probe in model.probes:
-            node = np.zeros(len(self.index[0]), bool)
-            if probe.kind == "point":
-                node[int(probe.index)] = True
-            else:
-                node = np.asarray(probe.mask, bool)
-            grid = np.zeros((self.nx, self.ny_state), bool)
-            grid[self.index[0], self.index[1]] = node
-            masks.append(grid)
-            probes.append(Probe(probe.name, probe.kind))
-        fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model)}
-        fields.update(probes=tuple(probes), probe_masks=tuple(masks), halo=self.R, block=self.nb,
-                      shards=self.n)
-        fields["bonds"] = eqx.tree_at(lambda b: b.index, bonds, np.zeros((2, 0), np.int32))
-        sharded = ShardModel(**fields)
-        specs = self.model_specs(sharded)
-
-        def place(path, leaf, spec):
-            name = jax.tree_util.keystr(path)
+    def _shard_model(self, model: Model) -> Model:
+        """The model with the shard's ``Domain`` and its leaves placed on the mesh as their
+        fields declare (``leaf_kinds``); host-side tables (``HOST``) are left behind."""
+        domain = ShardDomain(halo=self.R, block=self.nb, shards=self.n)
+        sharded = eqx.tree_at(lambda m: m.domain, model, domain)
+        leaves, treedef = jax.tree_util.tree_flatten(sharded)
+        kinds = leaf_kinds(sharded)
+        placed = []
+        for leaf, kind, spec in zip(leaves, kinds, self._specs(leaves, kinds)):
             host = np.asarray(leaf)
-            if spec == STATE and name.endswith((".valid", ".breakable")):
+            if kind == layout.HOST:
+                host = np.zeros((host.shape[0], 0), host.dtype)
+            elif kind == layout.BONDS and spec == STATE:
                 host = self.halo_blocks(host)
             elif spec != REPLICATED:
                 host = self.blocks(host, 1 if spec == STATE else 0)
-            return self.put(host, spec)
+            placed.append(self.put(host, spec))
+        return jax.tree_util.tree_unflatten(treedef, placed)
 
-        leaves = jax.tree_util.tree_flatten_with_path(sharded)[0]
-        spec_leaves = jax.tree_util.tree_leaves(specs)
-        placed = [place(p, l, s) for (p, l), s in zip(leaves, spec_leaves)]
-        return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(sharded), placed)
-
-    def model_specs(self, model: ShardModel):
-        """Partition specs of a ``ShardModel``'s leaves, by field: bond-shaped (extended
-        blocks) and state-shaped leaves split along axis 1, node fields along axis 0."""
-        nx = self.nx
-
-        def spec(path, leaf):
-            name = jax.tree_util.keystr(path)
+    def _specs(self, leaves, kinds) -> list:
+        """Partition specs of leaves of the given kinds: bond and state arrays split along
+        axis 1, node arrays along axis 0; a declared array of size 1 along that axis (a mask
+        that broadcasts over the columns) is replicated, an undeclared grid-sized one refused."""
+        out = []
+        for leaf, kind in zip(leaves, kinds):
             shape = np.shape(leaf)
-            if name.endswith((".bonds.valid", ".breakable", ".profile", ".mask", ".initial_velocity")):
-                return STATE
-            if name.endswith(".bonds.x1") or ".probe_masks" in name:
-                return NODES
-            if len(shape) >= 2 and nx in shape[:2] and name != ".bonds.index":
-                raise ValueError(f"do not know how to shard the model leaf {name} {shape}")
-            return REPLICATED
+            axis = {layout.BONDS: 1, layout.STATE: 1, layout.NODES: 0}.get(kind)
+            if axis is not None and len(shape) > axis and shape[axis] > 1:
+                out.append(NODES if axis == 0 else STATE)
+                continue
+            if kind is None and len(shape) >= 2 and self.nx in shape[:2]:
+                raise ValueError(f"do not know how to shard a model leaf of shape {shape}: declare its "
+                                 "field's shard (model.layout.field)")
+            out.append(REPLICATED)
+        return out
 
-        return jax.tree_util.tree_map_with_path(spec, model)
+    def model_specs(self, model: Model):
+        """Partition specs of a sharded model's leaves (``_specs``)."""
+        leaves, treedef = jax.tree_util.tree_flatten(model)
+        return jax.tree_util.tree_unflatten(treedef, self._specs(leaves, leaf_kinds(model)))
 
     # -- states ------------------------------------------------------------------------
     def state_specs(self, state: State) -> State:
@@ -237,7 +243,8 @@ class ShardPlan:
         go to shard 0's partial sums (the others start at zero)."""
         host = lambda x: np.asarray(x)
         first = lambda x: np.concatenate([np.atleast_1d(host(x)), np.zeros(self.n - 1, host(x).dtype)])
-        put = lambda x, spec, f: None if x is None else self.put(f(host(x)), spec)
+        put = lambda x, spec, f: None if x is None else jax.tree_util.tree_map(  # a PackedMask stays one
+            lambda leaf: self.put(f(host(leaf)), spec), x)
         return State(put(state.u, STATE, self.blocks), put(state.v, STATE, self.blocks),
                      put(state.a, STATE, self.blocks), put(state.alive, STATE, self.halo_blocks),
                      self.put(host(state.step), REPLICATED), self.put(first(state.work), P(AXIS)),
@@ -246,7 +253,7 @@ class ShardPlan:
     def gather_state(self, state: State) -> State:
         """A sharded ``State`` back to the global layout (numpy; this process's devices must
         hold the whole state: single-process runs)."""
-        get = lambda x, f: None if x is None else f(np.asarray(x))
+        get = lambda x, f: None if x is None else jax.tree_util.tree_map(lambda leaf: f(np.asarray(leaf)), x)
         return State(get(state.u, self.crop), get(state.v, self.crop), get(state.a, self.crop),
                      get(state.alive, self.unhalo), np.asarray(state.step),
                      np.asarray(state.work).sum(), np.asarray(state.power).sum(), get(state.u_lo, self.crop))

@@ -1,7 +1,7 @@
 """Sharded stepping: the whole time loop inside one ``jax.shard_map``.
 
 Per step, each shard sends its ``R`` edge columns of ``u`` to its two neighbours
-(``lax.ppermute``, ``ShardModel.exchange``), evaluates the fused kernel on its extended
+(``lax.ppermute``, ``ShardDomain.extend``), evaluates the fused kernel on its extended
 block and advances its own nodes with ``stepper.step`` unchanged.  External work and power
 are kept as per-shard partial sums (the trapezoid rule is linear in the power), so a step
 needs no reduction at all; the saved frames reduce across shards (``psum``, ``pmax``) and
@@ -19,12 +19,9 @@ import jax
 import jax.numpy as jnp
 
 from ..dynamics import diagnostics
+from ..dynamics.diagnostics import frame
 from ..dynamics.stepper import State, state_from, rollout as _rollout
-from ..model.energy import energy_from_strain, softened_bonds
 from .domain import AXIS, NODES, REPLICATED, STATE, ShardPlan
-
-SERIES_FIELDS = ("t", "step", "kinetic_energy", "strain_energy", "fracture_energy", "external_work",
-                 "energy_residual", "failed_bonds", "softened_nodes", "finite")
 
 
 def _local(state: State) -> State:
@@ -34,66 +31,6 @@ def _local(state: State) -> State:
 
 def _global(state: State) -> State:
     return eqx.tree_at(lambda s: (s.work, s.power), state, (state.work[None], state.power[None]))
-
-
-def frame(model, state: State, dt, snapshot: bool = True, fields=diagnostics.SNAPSHOT_FIELDS):
-    """``diagnostics.frame`` across shards (inside ``shard_map``): ``(series, node_fields)``.
-
-    ``series`` are the whole body's values, reduced with ``psum``/``pmax``; ``node_fields``
-    are this shard's own-block node fields ``(nb, ny, ...)`` (``softening`` always, the
-    snapshot ``fields`` with ``snapshot``; ``u``, ``v`` component-last)."""
-    bonds, mat = model.bonds, model.material
-    own = model.own
-    psum = lambda x: jax.lax.psum(x, AXIS)
-    S = bonds.bond_strain(model.exchange(state.u))
-    alive_ext = model.alive_mask(state.alive)
-    soft = softened_bonds(S, bonds, mat, alive_ext)
-    soft_node = own(bonds.node_any(soft), 0)
-    own_bonds = eqx.tree_at(lambda b: b.valid, bonds, own(bonds.valid))
-    alive = None if alive_ext is None else own(alive_ext)
-    strain = psum(energy_from_strain(own(S), own_bonds, mat, alive))
-    kinetic = psum(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
-    failed, fracture = diagnostics.broken_bonds(model, own_bonds.valid, alive, strain.dtype, psum)
-    bad = jnp.sum(~jnp.isfinite(state.u)) + jnp.sum(~jnp.isfinite(state.v))
-    series = diagnostics.energy_series(model, state, dt, kinetic, strain, fracture, psum(state.work), failed,
-                                       psum(jnp.sum(soft_node)), psum(bad) == 0)
-    if model.line_tip:
-        pmax = lambda x: jax.lax.pmax(x, AXIS)
-        series["crack_tip"] = pmax(jnp.max(jnp.where(soft_node & bonds.near_line, bonds.x1, model.crack_origin)))
-        crossing = own(bonds.node_any(soft & bonds.crossing), 0)
-        series["centreline_tip"] = pmax(jnp.max(jnp.where(crossing, bonds.x1, model.crack_origin)))
-    series.update(_probes(model, state))
-    nodes = {"softening": soft_node}
-    if snapshot:
-        if "u" in fields:
-            nodes["u"] = jnp.moveaxis(state.u, 0, -1)
-        if "v" in fields:
-            nodes["v"] = jnp.moveaxis(state.v, 0, -1)
-        if "damage" in fields:
-            nodes["damage"] = own(diagnostics.damage(bonds, soft), 0)
-        if "failed" in fields:
-            nodes["failed"] = (own(bonds.node_any(bonds.valid & ~alive_ext), 0) if alive_ext is not None
-                               else jnp.zeros_like(soft_node))
-    return series, nodes
-
-
-def _probes(model, state) -> dict:
-    out = {}
-    if not model.probes:
-        return out
-    psum = lambda x: jax.lax.psum(x, AXIS)
-    f = None
-    if any(p.kind == "force" for p in model.probes):
-        f = model.internal_force(state.u, state.alive) * model.bonds.node_volume
-    for probe, mask in zip(model.probes, model.probe_masks):
-        pick = lambda x: psum(jnp.sum(jnp.where(mask, x, 0.0)))
-        for c in range(2):
-            if probe.kind == "point":
-                out[f"{probe.name}_u{c + 1}"] = pick(state.u[c])
-                out[f"{probe.name}_v{c + 1}"] = pick(state.v[c])
-            else:
-                out[f"{probe.name}_f{c + 1}"] = pick(f[c])
-    return out
 
 
 def _sharded(plan: ShardPlan, fn, model, state, out_specs, *extra):

@@ -16,10 +16,12 @@ import numpy as np
 
 from .._version import __version__
 from ..dynamics.loading import BodyForce, Loading, Prescribed
-from ..dynamics.model import Model, Probe
+from ..dynamics.model import Model
+from ..dynamics.probes import ForceProbe, LineTip, PointProbe
 from ..dynamics.resources import check_scene
 from ..dynamics.time_functions import time_function
 from ..model.bonds import grid_bond_table, padded_bonds
+from ..model.kernels import FusedKernel, GradKernel
 from ..model.geometry import Disc, Notch, Polygon, Segment, Slit, rectangle_grid
 from ..model.material import Material, paper_constants
 from ..model.precision import require_x64
@@ -239,13 +241,13 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
         raise ValueError(f"body.holes: together the holes remove every node of {box}")
     fields = _load_fields(spec, pts, grid.active)
     mirror = spec.symmetry.mirror_y is not None
-    line_y = spec.symmetry.mirror_y if mirror else (spec.crack_line.y if spec.crack_line else 0.0)
+    line_y = spec.symmetry.mirror_y if mirror else 0.0
     if mirror:
         _check_mirror(spec, grid, cuts, fields)
     if spec.layout == "stencil":
         bonds = stencil_bonds(grid, spec.horizon, mat.influence, cuts, dtype, mirror=mirror, line_y=line_y)
     else:
-        bonds = padded_bonds(grid, spec.horizon, mat.influence, cuts, dtype, line_y=line_y)
+        bonds = padded_bonds(grid, spec.horizon, mat.influence, cuts, dtype)
 
     if mat.c is not None and mat.beta is not None:
         c, beta = mat.c, mat.beta
@@ -287,23 +289,29 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
         fixed = np.zeros(grid.active.shape, bool)
         for region in mat.no_fail:
             fixed |= region_mask(region, pts, spec)
-        breakable = jnp.asarray(_breakable(bonds, grid, fixed))
+        breakable = jnp.asarray(bonds.bonds_between(grid, fixed))
 
+    nodes = lambda values: bonds.to_nodes(jnp.asarray(values))
     probes = []
+    if spec.crack_line is not None:  # the SEN's crack tip along its crack line
+        line = spec.crack_line
+        probes.append(LineTip(origin=float(line.origin), crossing=jnp.asarray(bonds.bonds_crossing(grid, line.y)),
+                              near_line=nodes(np.abs(positions[:, 1] - line.y) < spec.horizon),
+                              x1=nodes(positions[:, 0].astype(dtype))))
     for p in spec.probes:
         if p.kind == "point":
             n = int(np.argmin(np.sum((positions - np.asarray(p.at)) ** 2, axis=1)))
-            probes.append(Probe(p.name, "point", index=jnp.asarray(n, jnp.int32)))
+            probes.append(PointProbe(name=p.name, mask=nodes(np.arange(len(positions)) == n)))
         else:
             mask = region_mask(p.region, positions, spec)
             if not mask.any():
                 raise ValueError(f"probes: the region of {p.name!r} holds no node")
-            probes.append(Probe(p.name, "force", mask=jnp.asarray(mask)))
+            probes.append(ForceProbe(name=p.name, mask=nodes(mask)))
 
-    model = Model(bonds, material, loading, bool(mat.failure), float(mat.k),
-                  "fused" if spec.layout == "stencil" else "grad",
-                  float(spec.crack_line.origin) if spec.crack_line else 0.0,
-                  spec.crack_line is not None, breakable, v0, tuple(probes))
+    model = Model(bonds=bonds, material=material, loading=loading,
+                  kernel=FusedKernel() if spec.layout == "stencil" else GradKernel(),
+                  failure=bool(mat.failure), k=float(mat.k), breakable=breakable, initial_velocity=v0,
+                  probes=tuple(probes))
     seeds = [tuple(p) for c in b.precracks for p in (c.start, c.end) if _interior(p, b)]
     meta = {"scene": spec.name, "horizon": float(spec.horizon), "m": float(spec.m), "h": float(h),
             "E": float(mat.E), "Gc": float(mat.Gc), "influence": mat.influence, "preset": mat.preset,
@@ -321,16 +329,3 @@ def _interior(p, body) -> bool:
     x0, y0 = body.origin
     tol = 1e-9 * max(body.width, body.height)
     return x0 + tol < p[0] < x0 + body.width - tol and y0 + tol < p[1] < y0 + body.height - tol
-
-
-def _breakable(bonds, grid, fixed: np.ndarray) -> np.ndarray:
-    """Bond-shaped mask of bonds with neither node in ``fixed`` (full-grid node mask)."""
-    if hasattr(bonds, "offsets"):
-        f = fixed[:, grid.ny - bonds.ny:]  # the bond grid's rows (ghost rows are real lower rows)
-        nx, ny = f.shape
-        R = bonds.reach
-        fp = np.pad(f, ((R, R), (0, R)))  # half-stencil offsets have dy >= 0
-        return np.stack([~f & ~fp[R + dx:R + dx + nx, dy:dy + ny] for dx, dy in bonds.offsets])
-    I, J = grid.active_index
-    own = fixed[I, J]
-    return ~own[:, None] & ~own[np.asarray(bonds.neighbours)]

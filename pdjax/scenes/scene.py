@@ -51,7 +51,7 @@ class Scene:
         body forces all ramp, the paper's load rate ``f0`` = traction / ramp time)."""
         m = self.model
         out = {**self.meta, "c": float(m.material.c), "beta": float(m.material.beta),
-               "rho": float(m.material.rho), "failure": bool(m.failure), "k": float(m.k), "kernel": m.kernel}
+               "rho": float(m.material.rho), "failure": bool(m.failure), "k": float(m.k), "kernel": m.kernel.name}
         for load in m.loading.forces + m.loading.prescribed:
             out[f"load_{load.name}"] = float(load.value)
         ramps = m.ramp_loads()

@@ -120,7 +120,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     meta = {**scene.meta, "notch": kwargs.get("notch", "slit"),
             "notch_length": float(kwargs.get("notch_length", 0.025))}
     model = scene.model
-    if kernel is not None and kernel != model.kernel:
+    if kernel is not None and kernel != model.kernel.name:
         import equinox as eqx
-        model = eqx.tree_at(lambda t: t.kernel, model, kernel)
+        from ..model.kernels import KERNELS
+        model = eqx.tree_at(lambda t: t.kernel, model, KERNELS[kernel]())
     return Scene(model, scene.positions, meta)

@@ -1,0 +1,99 @@
+"""Probes: the series a scene adds to every frame, each computed in the compiled loop.
+
+* ``PointProbe``: ``u`` and ``v`` of one node (``<name>_u1``, ``_u2``, ``_v1``, ``_v2``);
+* ``ForceProbe``: the resultant ``sum V L(u)`` of the internal force on a region, N/m (the
+  force the rest of the body exerts on it; ``<name>_f1``, ``_f2``);
+* ``LineTip``: the crack tip ``l(t)`` along a straight crack line ``x2 = y`` (the SEN's):
+  the largest ``x1`` over softening-zone nodes within ``|x2 - y| < eps`` of the line
+  (``crack_tip``), and over nodes with a softened bond crossing it (``centreline_tip``).
+  Before any such bond exists the tip is the pre-crack tip (``origin``).  It is a node
+  coordinate, so it moves in steps of ``h``.  Crack tips of any scene (the extreme points of
+  the softening zone's components) are found on the host (``cracks.py``).
+
+Every probe reads the frame's ``FrameView`` and returns its series, reduced over the parts
+of the body with the model's ``Domain``: the same code on one device and on a mesh.
+Node masks are node arrays of the layout (``BondLayout.to_nodes``), split like the state.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, Callable, ClassVar, NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..model.layout import BONDS, NODES, field
+
+
+class FrameView(NamedTuple):
+    """What a probe may read at a frame: the model, the state, the softened bonds (over the
+    part the bonds see), the softened own nodes and, on demand, the own force ``V L(u)``."""
+
+    model: Any
+    state: Any
+    soft: Any
+    soft_node: Any
+    force: Callable
+
+
+class Probe(eqx.Module):
+    """A series a scene adds to each frame (module docstring)."""
+
+    name: eqx.AbstractVar[str]
+    needs_force: ClassVar[bool] = False
+
+    @abc.abstractmethod
+    def series(self, view: FrameView) -> dict:
+        """The probe's series at the frame."""
+
+
+def _masked_total(view: FrameView, mask, s, prefix: str) -> dict:
+    bonds, domain = view.model.bonds, view.model.domain
+    return {f"{prefix}{c + 1}": domain.total(jnp.sum(jnp.where(mask, bonds.component(s, c), 0.0)))
+            for c in range(bonds.dim)}
+
+
+class PointProbe(Probe):
+    """``u`` and ``v`` of the node of the one-node ``mask`` (exact: the other nodes add zeros)."""
+
+    name: str = eqx.field(static=True)
+    mask: Any = field(shard=NODES)
+
+    def series(self, view):
+        return {**_masked_total(view, self.mask, view.state.u, f"{self.name}_u"),
+                **_masked_total(view, self.mask, view.state.v, f"{self.name}_v")}
+
+
+class ForceProbe(Probe):
+    """The resultant internal force on the nodes of ``mask``, N/m."""
+
+    name: str = eqx.field(static=True)
+    mask: Any = field(shard=NODES)
+    needs_force: ClassVar[bool] = True
+
+    def series(self, view):
+        return _masked_total(view, self.mask, view.force(), f"{self.name}_f")
+
+
+class LineTip(Probe):
+    """The crack tip along the line ``x2 = y`` (module docstring).
+
+    Attributes:
+        origin: x1 of the pre-crack tip on the line, m (static).
+        crossing: bond mask of the bonds crossing the line (``BondLayout.bonds_crossing``).
+        near_line: node mask of ``|x2 - y| < eps``.
+        x1: node array of the nodes' x1, m.
+    """
+
+    origin: float = eqx.field(static=True)
+    crossing: Any = field(shard=BONDS)
+    near_line: Any = field(shard=NODES)
+    x1: Any = field(shard=NODES)
+    name: str = eqx.field(static=True, default="crack_tip", kw_only=True)
+
+    def series(self, view):
+        bonds, domain = view.model.bonds, view.model.domain
+        crossed = domain.own(bonds.node_any(view.soft & self.crossing), 0)
+        tip = lambda nodes: domain.largest(jnp.max(jnp.where(nodes, self.x1, self.origin)))
+        return {"crack_tip": tip(view.soft_node & self.near_line), "centreline_tip": tip(crossed)}

@@ -1,0 +1,72 @@
+"""Force kernels: how ``L(u) = -grad PD(u) / V`` and the failure test are evaluated.
+
+A kernel is chosen per scene (``kernel = "grad"`` or ``"fused"``) and is part of the compiled
+model.  Every kernel gives the force of the same energy (``energy.py``, the single source of
+truth); ``tests/test_energy.py`` pins the fused one to ``-grad PD / V``.  A kernel also says
+in which form it carries the failure mask ``alive`` between steps (``carry``): the fused
+kernel packs it into bits (``layout.PackedMask``), the gradient kernel keeps the layout's
+boolean mask.  A new kernel (a state-based material's, a 3-D one) is a new subclass.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import equinox as eqx
+
+from . import energy
+from .fused import fused_force
+
+
+class ForceKernel(eqx.Module):
+    """The interface of a force kernel (module docstring)."""
+
+    name: ClassVar[str]
+
+    @abc.abstractmethod
+    def force(self, u, bonds, material, alive=None):
+        """``L(u)`` in the state shape, N/m^3, over the bonds in ``alive`` (default: all)."""
+
+    @abc.abstractmethod
+    def force_and_failure(self, u, bonds, material, alive, k: float, breakable=None):
+        """``(L(u), alive')``: irreversible failure at ``|S| > k S_c`` (bonds outside
+        ``breakable`` exempt), then the force over the surviving bonds; ``alive'`` in the
+        form ``alive`` was given."""
+
+    def carry(self, bonds, mask):
+        """A boolean bond mask in the form this kernel carries between steps."""
+        return mask
+
+
+class GradKernel(ForceKernel):
+    """``-grad PD / V`` by ``jax.grad`` of the energy, on any layout."""
+
+    name: ClassVar[str] = "grad"
+
+    def force(self, u, bonds, material, alive=None):
+        return energy.internal_force(u, bonds, material, alive)
+
+    def force_and_failure(self, u, bonds, material, alive, k, breakable=None):
+        S = bonds.bond_strain(u)
+        alive = energy.surviving_bonds(S, bonds, material, alive, k, breakable)
+        return energy.internal_force(u, bonds, material, alive), alive
+
+
+class FusedKernel(ForceKernel):
+    """The single-pass stencil kernel (``fused.py``): the stencil layout only."""
+
+    name: ClassVar[str] = "fused"
+
+    def force(self, u, bonds, material, alive=None):
+        return fused_force(u, bonds, material, alive)
+
+    def force_and_failure(self, u, bonds, material, alive, k, breakable=None):
+        return fused_force(u, bonds, material, alive, k=k, breakable=breakable)
+
+    def carry(self, bonds, mask):
+        return bonds.pack(mask)
+
+
+#: Kernels by the name a scene gives.
+KERNELS = {kernel.name: kernel for kernel in (GradKernel, FusedKernel)}
