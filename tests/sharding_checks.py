@@ -53,9 +53,9 @@ def force_checks(out):
 def halo_alive_mismatch(plan, sharded_alive, global_alive):
     """Halo bond slots whose both ends lie in the shard's extended block and on the grid,
     compared with the owner's (global) decision: ``(mismatches, broken slots checked)``."""
-    mask = plan.global_model.alive_mask  # the carried alive is packed bits
-    ext = np.asarray(mask(jnp.asarray(sharded_alive)))
-    glob = np.asarray(mask(jnp.asarray(global_alive)))
+    mask = plan.global_model.alive_mask  # the carried alive is a PackedMask
+    ext = np.asarray(mask(sharded_alive))
+    glob = np.asarray(mask(global_alive))
     span = plan.nb + 2 * plan.R
     bad = checked = 0
     for s in range(plan.n):

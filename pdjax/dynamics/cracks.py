@@ -40,6 +40,8 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
+from ..model.geometry import cell_index
+
 __all__ = ["CrackTips", "crack_tips", "crack_speed", "track_tips", "crack_paths"]
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -287,7 +289,7 @@ class CrackTracker:
         self.h, self.horizon = meta["h"], meta["horizon"]
         origin = np.asarray(meta.get("origin", (0.0, 0.0)))
         self.positions = np.asarray(scene.positions)
-        self.index = np.rint((self.positions - origin) / self.h - 0.5).astype(np.int64)
+        self.index = cell_index(self.positions, self.h, origin)
         self.seeds = tuple(tuple(s) for s in meta.get("seeds", ()))
         if meta.get("symmetric"):  # a seed on the mirror line roots the upper half's crack
             self.seeds = tuple((x, max(y, meta["mirror_y"] + 0.5 * self.h)) for x, y in self.seeds)

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..dynamics.timeline import capped_t_end, check_time, resolve_time_step
 from ..dynamics.stepper import initial_state, rollout
+from ..model.geometry import cell_index
 
 #: Constants ``observe`` differentiates with respect to (and load values by load name).
 PARAMETERS = ("c", "beta", "rho", "f0")
@@ -67,7 +68,7 @@ def interpolation(scene, points) -> Interpolation:
     if outside.any():
         raise ValueError(f"points {points[outside].tolist()} lie outside the body "
                          f"[{x0:g}, {x0 + width:g}] x [{y0:g}, {y0 + height:g}] m")
-    ij = np.rint((np.asarray(scene.positions) - (x0, y0)) / h - 0.5).astype(int)
+    ij = cell_index(scene.positions, h, (x0, y0))
     node = -np.ones((nx, ny), int)
     node[ij[:, 0], ij[:, 1]] = np.arange(len(ij))
     mirrored = bool(meta.get("symmetric"))

@@ -7,7 +7,6 @@ the bond table of a grid and the weight of one bond, which both layouts build fr
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 

@@ -115,6 +115,12 @@ class Grid:
         return self.points[self.active_index]
 
 
+def cell_index(points, h: float, origin) -> np.ndarray:
+    """``(N, 2)`` grid indices ``(i, j)`` of nodes at the cell centres ``origin + (i + 1/2, j +
+    1/2) h`` (the one place a node's cell is computed from its position)."""
+    return np.rint((np.asarray(points, float) - np.asarray(origin, float)) / h - 0.5).astype(np.int64)
+
+
 def rectangle_grid(width: float, height: float, h: float, x0: float = 0.0, y0: float = 0.0,
                    notches: tuple[Notch, ...] = ()) -> Grid:
     """Cell-centred grid over ``[x0, x0+width] x [y0, y0+height]``; ``h`` must divide both."""

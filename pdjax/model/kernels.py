@@ -23,6 +23,8 @@ class ForceKernel(eqx.Module):
     """The interface of a force kernel (module docstring)."""
 
     name: ClassVar[str]
+    #: The layouts (``SceneSpec.layout``) the kernel works on.
+    layouts: ClassVar[tuple] = ("stencil", "padded")
 
     @abc.abstractmethod
     def force(self, u, bonds, material, alive=None):
@@ -57,6 +59,7 @@ class FusedKernel(ForceKernel):
     """The single-pass stencil kernel (``fused.py``): the stencil layout only."""
 
     name: ClassVar[str] = "fused"
+    layouts: ClassVar[tuple] = ("stencil",)
 
     def force(self, u, bonds, material, alive=None):
         return fused_force(u, bonds, material, alive)

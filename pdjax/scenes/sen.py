@@ -113,7 +113,8 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     if kwargs.get("symmetric") and layout != "stencil":
         raise ValueError("the mirrored half domain (symmetric=True) needs the stencil layout; "
                          "use the full domain (--full-domain) with the padded layout")
-    if kernel not in (None, "fused", "grad") or (kernel == "fused" and layout != "stencil"):
+    from ..model.kernels import KERNELS
+    if kernel is not None and (kernel not in KERNELS or layout not in KERNELS[kernel].layouts):
         raise ValueError(f"kernel {kernel!r} is not available for layout {layout!r}")
     spec = sen_spec(horizon, m, preset, **kwargs)
     scene = build(spec, allow_large=allow_large)
@@ -122,6 +123,5 @@ def sen(horizon: float = 2.5e-3, m: float = 4, preset: str = "calibrated", *,
     model = scene.model
     if kernel is not None and kernel != model.kernel.name:
         import equinox as eqx
-        from ..model.kernels import KERNELS
         model = eqx.tree_at(lambda t: t.kernel, model, KERNELS[kernel]())
     return Scene(model, scene.positions, meta)
