@@ -37,8 +37,8 @@ class Model(eqx.Module):
         k: failure threshold factor (static).
         breakable: bond-shaped mask of the bonds that may fail, or None (all of them).
         initial_velocity: state-shaped ``v(x, 0)``, m/s, or None (rest).
-        probes: tuple of ``probes.Probe``: series added to every frame (the SEN's crack tip
-            along its crack line is one, ``probes.LineTip``).
+        probes: tuple of ``probes.Diagnostic``: series added to every frame (points, force
+            resultants, and the SEN's crack tip along its crack line, ``probes.LineTip``).
     """
 
     bonds: BondLayout = eqx.field(kw_only=True)

@@ -1,4 +1,4 @@
-"""Probes: the series a scene adds to every frame, each computed in the compiled loop.
+"""Diagnostics: the series a scene adds to every frame, each computed in the compiled loop.
 
 * ``PointProbe``: ``u`` and ``v`` of one node (``<name>_u1``, ``_u2``, ``_v1``, ``_v2``);
 * ``ForceProbe``: the resultant ``sum V L(u)`` of the internal force on a region, N/m (the
@@ -10,7 +10,7 @@
   coordinate, so it moves in steps of ``h``.  Crack tips of any scene (the extreme points of
   the softening zone's components) are found on the host (``cracks.py``).
 
-Every probe reads the frame's ``FrameView`` and returns its series, reduced over the parts
+Every diagnostic reads the frame's ``FrameView`` and returns its series, reduced over the parts
 of the body with the model's ``Domain``: the same code on one device and on a mesh.
 Node masks are node arrays of the layout (``BondLayout.to_nodes``), split like the state.
 """
@@ -37,8 +37,9 @@ class FrameView(NamedTuple):
     force: Callable
 
 
-class Probe(eqx.Module):
-    """A series a scene adds to each frame (module docstring)."""
+class Diagnostic(eqx.Module):
+    """A series a scene adds to each frame (module docstring); not to be confused with the
+    deck's ``[[probes]]`` entries (``scenes.spec.Probe``), which the builder turns into these."""
 
     name: eqx.AbstractVar[str]
     needs_force: ClassVar[bool] = False
@@ -54,7 +55,7 @@ def _masked_total(view: FrameView, mask, s, prefix: str) -> dict:
             for c in range(bonds.dim)}
 
 
-class PointProbe(Probe):
+class PointProbe(Diagnostic):
     """``u`` and ``v`` of the node of the one-node ``mask`` (exact: the other nodes add zeros)."""
 
     name: str = eqx.field(static=True)
@@ -65,7 +66,7 @@ class PointProbe(Probe):
                 **_masked_total(view, self.mask, view.state.v, f"{self.name}_v")}
 
 
-class ForceProbe(Probe):
+class ForceProbe(Diagnostic):
     """The resultant internal force on the nodes of ``mask``, N/m."""
 
     name: str = eqx.field(static=True)
@@ -76,7 +77,7 @@ class ForceProbe(Probe):
         return _masked_total(view, self.mask, view.force(), f"{self.name}_f")
 
 
-class LineTip(Probe):
+class LineTip(Diagnostic):
     """The crack tip along the line ``x2 = y`` (module docstring).
 
     Attributes:
