@@ -20,7 +20,6 @@ import numpy as np  # noqa: E402
 import pdjax  # noqa: E402
 from pdjax import parallel  # noqa: E402
 from pdjax.dynamics.stepper import initial_state, rollout  # noqa: E402
-from pdjax.parallel import stepping  # noqa: E402
 from pdjax.parallel.domain import STATE  # noqa: E402
 
 #: The coarse SEN (eps = 10 mm, m = 3: 30 columns, a halo of 2) loaded 30x faster than the
@@ -129,24 +128,26 @@ def run_checks(out, tmp):
 
     # a run checkpointed on 2 devices resumes on 4, and unsharded
     kw = dict(RUN, checkpoint_every=1)
-    real, calls = stepping.advance, []
+    from pdjax.parallel.execution import ShardExecution
 
-    def flaky(*args, **kwargs):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt("session ended")
-        return real(*args, **kwargs)
+    class Interrupted(ShardExecution):
+        """A 2-device execution whose third save interval is cut short, as by Ctrl-C (the
+        driver's ``execution=`` hook: no module global is rebound)."""
+        calls = 0
+
+        def advance(self, *args, **kwargs):
+            type(self).calls += 1
+            if type(self).calls == 3:
+                raise KeyboardInterrupt("session ended")
+            return super().advance(*args, **kwargs)
 
     for name, devices in (("resume_4", 4), ("resume_1", None)):
         path = f"{tmp}/{name}.h5"
-        calls.clear()
-        stepping.advance = flaky
+        Interrupted.calls = 0
         try:
-            pdjax.simulate(scene, out=path, devices=2, **kw)
+            pdjax.simulate(scene, out=path, execution=Interrupted(scene, 2), **kw)
         except KeyboardInterrupt:
             pass
-        finally:
-            stepping.advance = real
         out[f"{name}_frames_before"] = int(pdjax.read_results(path).series["t"].shape[0])
         resumed = pdjax.simulate(scene, out=path, resume=True, devices=devices, **kw)
         back = pdjax.read_results(path)

@@ -120,6 +120,14 @@ class StencilBonds(BondLayout):
         sign = jnp.asarray([1.0, -1.0], u.dtype)[:, None, None]
         return jnp.concatenate([jnp.flip(u[:, :, :G], axis=2) * sign, u], axis=2)
 
+    def extend_nodes(self, field):
+        """A node array ``(nx, ny_state)`` with its ghost rows: the mirror images of the first
+        rows (a scalar field is even about the mirror line)."""
+        G = self.ghost_rows
+        if not G:
+            return field
+        return jnp.concatenate([jnp.flip(field[:, :G], axis=1), field], axis=1)
+
     def fold(self, f):
         """Adjoint of ``extend``: adds the ghost rows' values onto their mirror nodes."""
         G = self.ghost_rows
