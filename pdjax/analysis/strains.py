@@ -44,6 +44,15 @@ def _bond_arrays(scene, u):
     return bonds, np.asarray(S), np.asarray(soft), np.asarray(bonds.valid)
 
 
+def _line_tip(scene):
+    """The scene's crack-tip diagnostic along its crack line (its bonds crossing the line)."""
+    from ..dynamics.probes import LineTip
+    for probe in scene.model.probes:
+        if isinstance(probe, LineTip):
+            return probe
+    raise ValueError("strain_conditions needs a scene with a crack line (the SEN's [crack_line])")
+
+
 def _node_field(bonds, values):
     """Per state node: the sum over its bonds (both ends) of a bond-grid field (numpy)."""
     import jax.numpy as jnp
@@ -82,12 +91,9 @@ def strain_conditions(path, t: float) -> dict:
     x1 = state(np.asarray(scene.positions, float)[:, 0])
     tol = 0.25 * h  # the tip and the bounds fall on node positions (the tip rounded in float32)
     G = bonds.ghost_rows
-    pad = lambda a: np.pad(a, ((0, 0), (G, 0)))
-    szb, x1b = pad(sz), pad(x1)  # bond grid (ghost rows: no SZ there, they are images)
-    if G:  # ghost rows hold the mirror images of the first G rows
-        szb[:, :G] = sz[:, :G][:, ::-1]
-        x1b[:, :G] = x1[:, :G][:, ::-1]
-    crossing = np.broadcast_to(np.asarray(bonds.crossing), S.shape) & valid
+    # the bond grid: the state rows and, mirrored, their images in the ghost rows
+    szb, x1b = (np.asarray(bonds.extend_nodes(jnp.asarray(a))) for a in (sz, x1))
+    crossing = np.broadcast_to(np.asarray(_line_tip(scene).crossing), S.shape) & valid
     same = valid & ~crossing
     near = szb & (x1b <= tip - eps + tol)  # SZ nodes behind the process zone
     ends = bonds.neighbour_views(jnp.asarray(np.stack([szb, near])))  # the same at each slot's second node
@@ -112,7 +118,7 @@ def strain_conditions(path, t: float) -> dict:
         out.update(failed_in_sz=None, failed_over_sz=None)
     # hypothesis 3: the nonlocal mean strain at the SZ nodes of the first row above the line
     r = np.array([math.hypot(dx, dy) * h for dx, dy in bonds.offsets])
-    coef = np.asarray(bonds.weights) / 2 * r / h**2  # J/(eps^3 pi) h^2 Vbar r per slot (weights carry 2)
+    coef = np.asarray(bonds.offset_weight) / 2 * r / h**2  # J/(eps^3 pi) h^2 Vbar r per slot (weights carry 2)
     mean_strain = _node_field(bonds, np.where(valid, S, 0.0) * coef[:, None, None])
     if G:
         sel = sz[:, 0] & (x1[:, 0] >= l0 + eps - tol) & (x1[:, 0] <= tip - eps + tol)
