@@ -2,6 +2,12 @@
 
     pdjax study horizons --out-dir runs/study                       # the default study
     python -m benchmarks.study_check --half runs/study_half          # after the dt/2 runs
+    python -m benchmarks.study_check --remeasure --extra ""          # release rates measured again
+
+(``--remeasure`` measures the release-rate series again in every file given, even where the
+file holds them, and stores them over the old ones: for files measured before the
+``energy_flux.box_mask`` fix, whose float32 boxes counted an edge column on one side;
+``--out DIR`` writes the tables there instead).
 
 (the dt/2 runs: ``run_study([eps], dt=resolve_time_step(scene, "auto", 10e-6) / 2)`` per
 horizon; the m = 6 and 8 runs: ``pdjax study horizons --horizons 2.5e-3 --m 6``).
@@ -73,7 +79,8 @@ def compare_precision(path, reference: dict) -> dict | None:
 
 
 def main(argv=None) -> int:
-    from pdjax.analysis.energy_release import add_release_rates, format_kinetic_table, kinetic_relation
+    from pdjax.analysis.energy_release import (add_release_rates, format_kinetic_table, kinetic_relation,
+                                               release_rates, write_release_rates)
     from pdjax.analysis.summary import TIMES, json_safe
     from pdjax.analysis.plotting import plot_kinetic_relation, study_files
     from pdjax.analysis.strains import strain_conditions
@@ -83,13 +90,20 @@ def main(argv=None) -> int:
     p.add_argument("--half", default=None, help="folder of the dt/2 runs")
     p.add_argument("--extra", default="runs/study_m6,runs/study_m8,runs/study_paper",
                    help="more study folders for the kinetic relation table (comma-separated)")
+    p.add_argument("--remeasure", action="store_true",
+                   help="measure the release rates again in every file, replacing the stored series")
+    p.add_argument("--out", default=OUT, help="folder of summary.json, table.md and the figure")
     args = p.parse_args(argv)
-    os.makedirs(OUT, exist_ok=True)
+    out_dir = args.out
+    os.makedirs(out_dir, exist_ok=True)
     files = study_files(args.study)
     extra = [f for d in args.extra.split(",") if d and os.path.isdir(d) for f in study_files(d)]
     summary = {"dt": [], "precision": [], "kinetic_relation": [], "strain_conditions": []}
     for f in files + extra:
-        add_release_rates(f)
+        if args.remeasure:
+            write_release_rates(f, release_rates(f))
+        else:
+            add_release_rates(f)
     if args.half:
         half = {os.path.basename(f): f for f in study_files(args.half)}
         for f in files:
@@ -100,14 +114,14 @@ def main(argv=None) -> int:
     summary["precision"] = [r for r in (compare_precision(f, reference) for f in files) if r]
     rows = [kinetic_relation(f) for f in files + extra]
     summary["kinetic_relation"] = rows
-    plot_kinetic_relation(rows, os.path.join(OUT, "study_kinetic_relation.png"))
+    plot_kinetic_relation(rows, os.path.join(out_dir, "study_kinetic_relation.png"))
     for f in files + extra:
         for t in TIMES:
             c = strain_conditions(f, t)
             c["file"] = os.path.relpath(f)
             summary["strain_conditions"].append(c)
     summary = json_safe(summary)
-    with open(os.path.join(OUT, "summary.json"), "w") as fh:
+    with open(os.path.join(out_dir, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     lines = ["## Time step: dt = auto against dt/2", "",
              "| eps (mm) | dt (us) | max tip difference (mm) | / growth | u 460 us | u 520 us |", "|---|---|---|---|---|---|"]
@@ -131,7 +145,7 @@ def main(argv=None) -> int:
         lines.append(f"| {c['file']} | {c['t_used'] * 1e6:.0f} | "
                      + " | ".join("-" if c[k] is None else f"{c[k]:.4g}" for k in keys) + " |")
     text = "\n".join(lines) + "\n"
-    with open(os.path.join(OUT, "table.md"), "w") as fh:
+    with open(os.path.join(out_dir, "table.md"), "w") as fh:
         fh.write(text)
     print(text)
     return 0

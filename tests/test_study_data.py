@@ -32,19 +32,23 @@ def kinetic():
 
 
 def test_shipped_study_gives_the_readme_kinetic_relation(kinetic):
-    """README "The study" and docs/sen.md (benchmarks/results/study_auto/table.md, made from
-    the full files): G_box/Gc (3 eps box) 1.087 / 0.971 / 0.934 (+- 0.185 / 0.196 / 0.186),
-    dD/dl / Gc 1.018 / 1.007 / 1.002, V/c_R 0.327 / 0.311 / 0.305, over the propagation
-    windows 320-520 / 310-540 / 310-560 us, Gc of the lattice 500.0 J/m^2.  The reduced files
-    keep every series, so each number is reproduced to the digits printed (the rounding of
-    the value computed here equals the printed one)."""
-    expected = {  # eps: window (us), saves, G_box mean, std, 2 / 4 eps boxes, V/c_R, dD/dl
-        "2.5": ((320, 520), 21, "1.087", "0.185", "0.924", "0.991", "0.327", "1.018"),
-        "1.25": ((310, 540), 24, "0.971", "0.196", "0.929", "0.951", "0.311", "1.007"),
-        "0.625": ((310, 560), 24, "0.934", "0.186", "0.844", "0.924", "0.305", "1.002"),
+    """benchmarks/README.md, "The study at its defaults" (the kinetic relation table, made from
+    the full files with the release rates measured after the ``energy_flux.box_mask`` fix;
+    README "The study" and docs/sen.md print it rounded): G_box/Gc (3 eps box) 1.075 / 1.027
+    / 1.070 (+- 0.157 / 0.214 / 0.149), the 2 / 4 eps boxes 0.870 / 1.022, 0.891 / 0.939,
+    0.889 / 0.999, box spread 0.34 / 0.26 / 0.29, G_cod/Gc (2-5 eps) 1.292 / 1.248 / 1.224
+    (+- 0.260 / 0.194 / 0.153), dD/dl / Gc 1.018 / 1.007 / 1.002, V/c_R 0.327 / 0.311 /
+    0.305, over the propagation windows 320-520 / 310-540 / 310-560 us, Gc of the lattice
+    500.0 J/m^2.  The reduced files keep every series, so each number is reproduced to the
+    digits printed (the rounding of the value computed here equals the printed one)."""
+    expected = {  # eps: window (us), saves, G_box mean, std, 2 / 4 eps boxes, V/c_R, dD/dl,
+        # box spread, G_cod mean, std
+        "2.5": ((320, 520), 21, "1.075", "0.157", "0.870", "1.022", "0.327", "1.018", "0.34", "1.292", "0.260"),
+        "1.25": ((310, 540), 24, "1.027", "0.214", "0.891", "0.939", "0.311", "1.007", "0.26", "1.248", "0.194"),
+        "0.625": ((310, 560), 24, "1.070", "0.149", "0.889", "0.999", "0.305", "1.002", "0.29", "1.224", "0.153"),
     }
     for eps, r in zip(HORIZONS_MM, kinetic):
-        window, n, g, g_std, g2, g4, v, dd = expected[eps]
+        window, n, g, g_std, g2, g4, v, dd, spread, cod, cod_std = expected[eps]
         assert r["horizon"] == pytest.approx(float(eps) * 1e-3, rel=1e-12)
         assert r["m"] == 4 and r["preset"] == "calibrated"
         assert [round(x) for x in r["window_us"]] == list(window)
@@ -52,6 +56,8 @@ def test_shipped_study_gives_the_readme_kinetic_relation(kinetic):
         got = (r["G_box_over_Gc"]["mean"], r["G_box_over_Gc"]["std"], r["G_box2_over_Gc"]["mean"],
                r["G_box4_over_Gc"]["mean"], r["V_over_c_R"]["mean"], r["softened_energy_per_extension_over_Gc"])
         assert [printed(x, 3) for x in got] == [g, g_std, g2, g4, v, dd], eps
+        assert printed(r["box_spread"]["mean"], 2) == spread, eps
+        assert [printed(r["G_cod_over_Gc"][k], 3) for k in ("mean", "std")] == [cod, cod_std], eps
         # the lattice's Gc is the target 500 J/m^2: the calibrated constants, stored in float32
         # (rounding 3e-8), at k = 10 (exp(-50) below full separation)
         assert r["Gc_lattice"] == pytest.approx(500.0, rel=1e-7)
@@ -131,10 +137,11 @@ def test_reduce_study_keeps_every_series_and_the_nearest_snapshot_to_10_nm(tmp_p
 def test_strain_conditions_of_the_shipped_study_and_of_an_opening_jump(tmp_path):
     """``strains.strain_conditions`` (hypotheses 1 to 3 from the bond strains).
 
-    On the shipped 2.5 mm file at 460 us: benchmarks/results/study_auto/table.md's row (made
-    from the full file).  The reduced u is kept to 10 nm, which moves a bond strain by at most
-    2e-8 / (h = 0.625 mm) = 3e-5: the fractions of softened bonds are the full file's to their
-    4 printed digits; the mean strains are known to the bound in the comment below.
+    On the shipped 2.5 mm file at 460 us: the full file's row (benchmarks/results/study_auto/
+    table.md; the regenerated full run gives the same row).  The reduced u is kept to 10 nm,
+    which moves a bond strain by at most 2e-8 / (h = 0.625 mm) = 3e-5: the fractions of
+    softened bonds are the full file's to their 4 printed digits; the mean strains are known
+    to the bound in the comment below.
 
     On a copy whose 460 us snapshot is a pure opening jump (u = (0, delta/2) on the
     mirrored upper half: an opening delta across x2 = 0 and no strain anywhere else), a zone
@@ -149,7 +156,7 @@ def test_strain_conditions_of_the_shipped_study_and_of_an_opening_jump(tmp_path)
       3.5735 delta / (pi eps) at m = 4 (a = eps/8).  The lattice's sum (partial areas) is
       0.45% above it: 1% is the quadrature error of an m = 4 lattice, well inside the lattice
       errors of E (2.4%) and Gc (4.7%) of the virtual tests; u2 > 0 on the line: away 1;
-    * delta = 20 nm (two quanta of the file's u): S <= 3.2e-5 < S_c, no crossing bond
+    * delta = 20 nm (two quanta of the shipped u): S <= 3.2e-5 < S_c, no crossing bond
       softens (fraction 0), and s is linear in delta (float32 strains: rel 1e-5).
     """
     import math
@@ -183,9 +190,13 @@ def test_strain_conditions_of_the_shipped_study_and_of_an_opening_jump(tmp_path)
             x = f["mesh/positions"][...]
             row_of = np.round(x[:, 1] / h - 0.5).astype(int)
             sz = (row_of <= 1) & (x[:, 0] > 0.025) & (x[:, 0] < 0.06)
-            u = np.zeros_like(x)
-            u[:, 1] = delta / 2
-            f["snapshots/u"][0] = u
+            # written unfiltered in float64: the shipped u is float32 under HDF5's scale-offset
+            # filter, which reads a constant 1e-8 m back as 0 (one quantum, within its 10 nm)
+            u = f["snapshots/u"][...].astype(float)
+            u[0] = 0.0
+            u[0, :, 1] = delta / 2
+            del f["snapshots/u"]
+            f["snapshots/u"] = u
             f["snapshots/softening"][0] = sz
             f["snapshots/failed"][0] = sz & (row_of == 0)
         got[delta] = g = strain_conditions(path, 460e-6)
