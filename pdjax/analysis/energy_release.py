@@ -190,18 +190,9 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=No
 def write_release_rates(path, rates: dict) -> None:
     """Store ``rates`` (``release_rates``) as ``/series/<name>`` in the results file, with the
     settings as attributes of ``/series/energy_release_rate``."""
-    import h5py
+    from ..io.hdf5 import write_series
 
-    with h5py.File(path, "a", libver=("v110", "v110")) as f:  # readable by HDF5 1.10 (io/hdf5.py LIBVER)
-        g = f["series"]
-        for name, value in rates.items():
-            if name == "attrs":
-                continue
-            if name in g:
-                del g[name]
-            g.create_dataset(name, data=np.asarray(value, float))
-        for key, value in rates["attrs"].items():
-            g["energy_release_rate"].attrs[key] = value
+    write_series(path, {k: v for k, v in rates.items() if k != "attrs"}, rates["attrs"], "energy_release_rate")
 
 
 def propagation_window(t, tip, l0: float, eps: float, width: float, margin: float = EDGE_MARGIN):

@@ -72,10 +72,9 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
     eps = 0.625 mm, against critical strains of 2e-2.  Returns the paths written."""
     import glob
 
-    import h5py
     import numpy as np
 
-    from ..io.hdf5 import open_results
+    from ..io.hdf5 import open_results, write_reduced
     from .summary import TIMES
 
     times = TIMES if times is None else tuple(times)
@@ -83,24 +82,9 @@ def reduce_study(src_dir: str, dst_dir: str, times=None, fields=("u", "softening
     out = []
     for src in sorted(glob.glob(os.path.join(src_dir, "sen_eps*mm.h5"))):
         dst = os.path.join(dst_dir, os.path.basename(src))
-        with open_results(src) as f, h5py.File(dst, "w", libver=("earliest", "v110")) as g:
-            for k, v in f.attrs.items():
-                g.attrs[k] = v
-            g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])
-            for name in ("mesh", "series"):
-                grp = g.create_group(name)
-                for key, ds in f[name].items():
-                    grp.create_dataset(key, data=ds[...], compression="gzip", compression_opts=9, shuffle=True)
-                    for k, v in ds.attrs.items():
-                        grp[key].attrs[k] = v
+        with open_results(src) as f:
             ts = f["snapshots/t"][...]
-            keep = sorted({int(np.argmin(np.abs(ts - t))) for t in times}) if len(ts) else []
-            snaps = g.create_group("snapshots")
-            snaps.create_dataset("t", data=ts[keep])
-            for name in fields:
-                if name in f["snapshots"]:
-                    data = f["snapshots"][name][keep] if keep else f["snapshots"][name][:0]
-                    lossy = {"scaleoffset": 8} if data.dtype.kind == "f" else {}  # 10 nm steps of u
-                    snaps.create_dataset(name, data=data, compression="gzip", compression_opts=9, shuffle=True, **lossy)
+        keep = {int(np.argmin(np.abs(ts - t))) for t in times} if len(ts) else set()
+        write_reduced(src, dst, keep, fields, digits=8)  # 10 nm steps of u
         out.append(dst)
     return out

@@ -452,3 +452,40 @@ def read_results(path, snapshots: bool = True) -> Result:
     if not snapshots:
         res.snapshots = FileSnapshots(path)
     return res
+
+
+def write_series(path, series: dict, attrs: dict | None = None, attrs_on: str | None = None) -> None:
+    """Add (or replace) whole ``/series/<name>`` datasets of a finished results file (the
+    analysis' energy release rates), with ``attrs`` on the series ``attrs_on``."""
+    with h5py.File(path, "a", libver=LIBVER) as f:
+        g = f["series"]
+        for name, value in series.items():
+            if name in g:
+                del g[name]
+            g.create_dataset(name, data=np.asarray(value, float))
+        for key, value in (attrs or {}).items():
+            g[attrs_on].attrs[key] = value
+
+
+def write_reduced(src, dst, keep, fields, digits: int = 8) -> None:
+    """A copy of the results file ``src`` at ``dst`` with every attribute, the mesh and every
+    series, but only the snapshots ``keep`` (indices) of ``fields``; all gzip-compressed, the
+    float fields kept to ``digits`` decimal places (HDF5's scale-offset filter: lossy)."""
+    keep = sorted(int(k) for k in keep)
+    with open_results(src) as f, h5py.File(dst, "w", libver=("earliest", "v110")) as g:
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        g.attrs["reduced_from_snapshots"] = int(f["snapshots/t"].shape[0])
+        for name in ("mesh", "series"):
+            grp = g.create_group(name)
+            for key, ds in f[name].items():
+                grp.create_dataset(key, data=ds[...], compression="gzip", compression_opts=9, shuffle=True)
+                for k, v in ds.attrs.items():
+                    grp[key].attrs[k] = v
+        snaps = g.create_group("snapshots")
+        snaps.create_dataset("t", data=f["snapshots/t"][...][keep])
+        for name in fields:
+            if name in f["snapshots"]:
+                data = f["snapshots"][name][keep] if keep else f["snapshots"][name][:0]
+                lossy = {"scaleoffset": digits} if data.dtype.kind == "f" else {}
+                snaps.create_dataset(name, data=data, compression="gzip", compression_opts=9, shuffle=True, **lossy)
