@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from pdjax.analysis import hypotheses as H
+from pdjax.analysis.summary import summarize
 from pdjax.analysis.energy_release import kinetic_relation
 from pdjax.analysis.study import reduce_study
 
@@ -73,7 +73,7 @@ def test_shipped_study_gives_the_readme_hypotheses():
     start 285 us at every horizon.  A tip is a node coordinate, (i + 1/2) h with h = eps / 4,
     so it is checked exactly (to the float32 of the file): 111.5, 147.5 h at 2.5 mm; 213.5,
     285.5 h at 1.25 mm; 415.5, 559.5 h at 0.625 mm."""
-    s = H.summarize([study_file(e) for e in HORIZONS_MM])
+    s = summarize([study_file(e) for e in HORIZONS_MM])
     cells = {"2.5": (111.5, 147.5), "1.25": (213.5, 285.5), "0.625": (415.5, 559.5)}
     readme = {"2.5": ("69.7", "92.2", "0.43", "1.51"), "1.25": ("66.7", "89.2", "0.41", "1.50"),
               "0.625": ("64.9", "87.4", "0.41", "1.50")}
@@ -88,7 +88,7 @@ def test_shipped_study_gives_the_readme_hypotheses():
                printed(r["at"]["460us"]["thickness_over_eps"], 2))
         assert got == readme[eps]
         assert r["initiation_time"] == pytest.approx(285e-6, abs=5e-7)  # printed to the microsecond
-        # hypotheses.format_table's V_max (m/s) [t, us]: 406 [450], 394 [460], 391 [450]
+        # table.format_table's V_max (m/s) [t, us]: 406 [450], 394 [460], 391 [450]
         assert (printed(r["V_max"], 0), round(r["t_V_max"] * 1e6)) == speeds[eps]
     for pair in s["pairs"]:  # nested softening zones, the larger horizon's tip ahead at every save
         assert pair["tip_ahead"]["fraction"] == 1.0
