@@ -150,7 +150,7 @@ def _parallel_arguments(p) -> None:
 
 def _setup_devices(args) -> None:
     """Before JAX starts its backend: the CPU device count and the process group."""
-    if not hasattr(args, "devices"):
+    if "devices" not in vars(args):  # a command without the device options
         return
     from pdjax.parallel import devices as _dev
 
