@@ -15,7 +15,12 @@ Definitions (paper, sections 2 and 6; docs/model.md):
 
 Energies are those of the whole body, also for a mirrored half-domain scene.  One ``frame``
 serves one device and a device mesh: the model's ``Domain`` says which arrays a part owns
-and how its sums join the others' (``domain.py``).
+and how its sums join the others' (``domain.py``).  A kernel may compute the frame's bond
+sums in one pass (``ForceKernel.frame_sums``; the fused kernel's ``fused.fused_frame``,
+which writes no bond array); otherwise, and for a snapshot's damage field, the frame takes
+the generic path (the bond strains, then ``energy.softened_bonds``).  Both give the same
+softened bonds bit for bit; their energy sums differ in order only
+(``tests/test_frame_kernel.py``).
 """
 
 from __future__ import annotations
@@ -43,15 +48,32 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
     failure set ``F(t)``, nodes with a bond broken at ``|S| > k S_c``)."""
     bonds, mat, domain = model.bonds, model.material, model.domain
     own = domain.own
-    S = bonds.bond_strain(domain.extend(state.u))
+    u = domain.extend(state.u)
+    masks = [m for p in model.probes for m in p.bond_masks]
+    sums = model.kernel.frame_sums(u, bonds, mat, state.alive, masks)  # None: the generic path
     alive = model.alive_mask(state.alive)  # over the part the bonds see
-    soft = softened_bonds(S, bonds, mat, alive)
-    soft_node = own(bonds.node_any(soft), 0)
-    own_valid = own(bonds.valid)
-    own_alive = None if alive is None else own(alive)
-    strain = domain.total(energy_from_strain(own(S), _with_valid(bonds, own_valid), mat, own_alive))
+    S = soft = None
+    if sums is None or (snapshot and "damage" in fields):
+        S = bonds.bond_strain(u)
+        soft = softened_bonds(S, bonds, mat, alive)
+    if sums is None:
+        soft_node = own(bonds.node_any(soft), 0)
+        own_valid = own(bonds.valid)
+        own_alive = None if alive is None else own(alive)
+        strain = domain.total(energy_from_strain(own(S), _with_valid(bonds, own_valid), mat, own_alive))
+        failed, fracture = broken_bonds(model, own_valid, own_alive, strain.dtype, domain.total)
+        soft_any = lambda mask: own(bonds.node_any(soft & mask), 0)
+    else:  # the kernel's one pass: the same softened bonds, the sums in another order
+        node_total = lambda x: domain.total(jnp.sum(own(x, 0)))
+        soft_node = own(sums["soft"], 0)
+        strain = node_total(sums["energy"])
+        if alive is None:
+            failed, fracture = jnp.zeros((), jnp.int32), jnp.zeros((), strain.dtype)
+        else:
+            failed = node_total(sums["broken"])
+            fracture = mat.c * -jnp.expm1(-0.5 * model.k**2) * node_total(sums["broken_coef"])
+        soft_any = lambda mask: own(sums["any"][next(i for i, m in enumerate(masks) if m is mask)], 0)
     kinetic = domain.total(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
-    failed, fracture = broken_bonds(model, own_valid, own_alive, strain.dtype, domain.total)
     bad = jnp.sum(~jnp.isfinite(state.u)) + jnp.sum(~jnp.isfinite(state.v))
     series = energy_series(model, state, dt, kinetic, strain, fracture, domain.total(state.work), failed,
                            domain.total(jnp.sum(soft_node)), domain.total(bad) == 0)
@@ -59,7 +81,7 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
     if any(p.needs_force for p in model.probes):  # one force evaluation for all force probes
         f = force()
         force = lambda: f
-    view = FrameView(model, state, soft, soft_node, force)
+    view = FrameView(model, state, soft_node, soft_any, force)
     for probe in model.probes:
         series.update(probe.series(view))
     nodes = {"softening": domain.node_output(bonds, soft_node)}

@@ -27,13 +27,14 @@ from ..model.layout import BONDS, NODES, field
 
 
 class FrameView(NamedTuple):
-    """What a probe may read at a frame: the model, the state, the softened bonds (over the
-    part the bonds see), the softened own nodes and, on demand, the own force ``V L(u)``."""
+    """What a diagnostic may read at a frame: the model, the state, the softened own nodes,
+    ``soft_any(mask)`` (per own node: has it a softened bond in the bond mask, one of the
+    diagnostic's ``bond_masks``) and, on demand, the own force ``V L(u)``."""
 
     model: Any
     state: Any
-    soft: Any
     soft_node: Any
+    soft_any: Callable
     force: Callable
 
 
@@ -43,6 +44,11 @@ class Diagnostic(eqx.Module):
 
     name: eqx.AbstractVar[str]
     needs_force: ClassVar[bool] = False
+
+    @property
+    def bond_masks(self) -> tuple:
+        """The bond masks this diagnostic asks ``FrameView.soft_any`` about."""
+        return ()
 
     @abc.abstractmethod
     def series(self, view: FrameView) -> dict:
@@ -93,8 +99,11 @@ class LineTip(Diagnostic):
     x1: Any = field(shard=NODES)
     name: str = eqx.field(static=True, default="crack_tip", kw_only=True)
 
+    @property
+    def bond_masks(self) -> tuple:
+        return (self.crossing,)
+
     def series(self, view):
-        bonds, domain = view.model.bonds, view.model.domain
-        crossed = domain.own(bonds.node_any(view.soft & self.crossing), 0)
+        domain = view.model.domain
         tip = lambda nodes: domain.largest(jnp.max(jnp.where(nodes, self.x1, self.origin)))
-        return {"crack_tip": tip(view.soft_node & self.near_line), "centreline_tip": tip(crossed)}
+        return {"crack_tip": tip(view.soft_node & self.near_line), "centreline_tip": tip(view.soft_any(self.crossing))}

@@ -88,6 +88,14 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     return force, (bonds.pack(survivors) if packed else survivors)
 
 
+def _rows_views(bonds, mask):
+    """``on(b, dx, dy)`` of a bond mask ``(B, 1, ny)`` that is the same in every column (a
+    horizontal line's crossing bonds): only the row moves, no copy of the grid is made."""
+    ny = mask.shape[2]
+    return lambda b, dx, dy: (mask[b] if dy == 0 else
+                              jnp.pad(mask[b], ((0, 0), (max(-dy, 0), max(dy, 0))))[:, max(dy, 0):max(dy, 0) + ny])
+
+
 def _mask_views(bonds, mask):
     """``on(b, dx, dy)``: offset ``b``'s slot of a bond mask (a ``PackedMask`` or boolean) at
     ``p + (dx, dy)``, False beyond the grid."""
@@ -96,3 +104,50 @@ def _mask_views(bonds, mask):
         return lambda b, dx, dy: ((at(dx, dy)[b // 32] >> (b % 32)) & 1) == 1
     at = bonds.padded_views(mask)
     return lambda b, dx, dy: at(dx, dy)[b]
+
+
+def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
+    """A frame's bond sums in one pass over the stencil, nothing bond-shaped written: the
+    single-pass counterpart of ``diagnostics.frame``'s generic path for a ``StencilBonds``
+    layout, evaluated on the bond grid of ``u`` (mirrored or not).
+
+    Each bond's strain ``S`` and its tests are computed exactly as ``bond_strain`` and
+    ``energy.softened_bonds`` compute them (the same operations on the same operands), at
+    both of its nodes, so the softened bonds, and everything counted from them, are the
+    generic path's bit for bit; the sums (energies) differ in their order only.
+
+    Returns node arrays: ``energy`` (each bond's ``coef g(sqrt(r) S)`` at its first node, live
+    bonds only; bond grid), ``broken`` and ``broken_coef`` (per first node, the number and
+    the summed ``coef`` of the valid bonds not ``alive``; bond grid), ``soft`` (per state
+    node, whether a bond of it is softened or broken) and ``any`` (per state node and per
+    bond mask of ``masks``, whether one of its softened bonds is in the mask)."""
+    valid_at = _mask_views(bonds, bonds.valid)
+    on_at = valid_at if alive is None else _mask_views(bonds, alive)
+    mask_at = [_rows_views(bonds, m) if m.shape[1] == 1 else _mask_views(bonds, m) for m in masks]
+    ue = bonds.extend(u)
+    at = bonds.padded_views(ue)
+    dtype = ue.dtype
+    critical = material.critical_strain(jnp.asarray(bonds.offset_sqrt_r, dtype))
+    zeros = jnp.zeros(ue.shape[1:], dtype)
+    energy, broken_coef = zeros, zeros
+    broken = jnp.zeros(ue.shape[1:], jnp.int32)
+    soft = jnp.zeros(ue.shape[1:], bool)
+    anys = [soft] * len(masks)
+    for b, ((dx, dy), (ex, ey), ir, sr, w) in enumerate(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
+                                                            bonds.offset_sqrt_r, bonds.offset_weight)):
+        ahead, behind = at(dx, dy), at(-dx, -dy)
+        S_out = ((ahead[0] - ue[0]) * ex + (ahead[1] - ue[1]) * ey) * ir  # the bond p -> p + d
+        S_in = ((ue[0] - behind[0]) * ex + (ue[1] - behind[1]) * ey) * ir  # the bond p - d -> p
+        valid_out, valid_in = valid_at(b, 0, 0), valid_at(b, -dx, -dy)
+        live_out, live_in = on_at(b, 0, 0), on_at(b, -dx, -dy)
+        soft_out = valid_out & ((material.strain_measure(S_out) >= critical[b]) | ~live_out)
+        soft_in = valid_in & ((material.strain_measure(S_in) >= critical[b]) | ~live_in)
+        soft = soft | soft_out | soft_in
+        coef = w * bonds.share[b]
+        energy = energy + coef * jnp.where(live_out, material.g(sr * S_out), 0.0)
+        gone = valid_out & ~live_out
+        broken = broken + gone
+        broken_coef = broken_coef + jnp.where(gone, coef, 0.0)
+        anys = [a | (soft_out & m(b, 0, 0)) | (soft_in & m(b, -dx, -dy)) for a, m in zip(anys, mask_at)]
+    return {"energy": energy, "broken": broken, "broken_coef": broken_coef, "soft": bonds.rows(soft),
+            "any": [bonds.rows(a) for a in anys]}

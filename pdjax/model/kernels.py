@@ -16,7 +16,7 @@ from typing import ClassVar
 import equinox as eqx
 
 from . import energy
-from .fused import fused_force
+from .fused import fused_force, fused_frame
 
 
 class ForceKernel(eqx.Module):
@@ -39,6 +39,11 @@ class ForceKernel(eqx.Module):
     def carry(self, bonds, mask):
         """A boolean bond mask in the form this kernel carries between steps."""
         return mask
+
+    def frame_sums(self, u, bonds, material, alive=None, masks=()):
+        """A frame's bond sums in one pass (``fused.fused_frame``'s dict), or None: the frame
+        then takes the generic path (``diagnostics.frame``)."""
+        return None
 
 
 class GradKernel(ForceKernel):
@@ -69,6 +74,9 @@ class FusedKernel(ForceKernel):
 
     def carry(self, bonds, mask):
         return bonds.pack(mask)
+
+    def frame_sums(self, u, bonds, material, alive=None, masks=()):
+        return fused_frame(u, bonds, material, alive, masks)
 
 
 #: Kernels by the name a scene gives.
