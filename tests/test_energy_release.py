@@ -172,11 +172,14 @@ def test_band_of_rows_gives_the_whole_grid_balance(scenes):
         band = band_rows(model, coords, 0.0, max(inner) + 0.02)
         assert band[1] - band[0] < b.ny
         args = (model, b.to_state(jnp.asarray(u)), b.to_state(jnp.asarray(v)), jnp.asarray(200e-6), coords,
-                jnp.asarray(0.055), inner)
-        whole, part = box_balance(*args), box_balance(*args, band=band)
+                jnp.asarray(0.055))
+        # the whole grid's terms of the inner boxes from the program of all BOXES (the other
+        # tests' compile: each box's terms are sums of their own, the first three entries)
+        whole = {k: np.asarray(x)[:len(inner)] for k, x in box_balance(*args, BOXES).items() if np.ndim(x)}
+        part = box_balance(*args, inner, band=band)
         for key in ("flux", "power", "elastic_rate", "softened_rate", "convective"):
-            np.testing.assert_allclose(np.asarray(part[key]), np.asarray(whole[key]), rtol=1e-9,
-                                       atol=1e-12 * float(np.abs(np.asarray(whole[key])).max()))
+            np.testing.assert_allclose(np.asarray(part[key]), whole[key], rtol=1e-9,
+                                       atol=1e-12 * float(np.abs(whole[key]).max()))
 
 
 def synthetic_results_file(path, scene, t, tip, snapshots):

@@ -60,6 +60,7 @@ def test_mirrored_observation_equals_the_full_plate(scene):
     assert np.all(np.sign(a[-1, below, 1]) == -1)  # the lower half moves down
 
 
+@pytest.mark.long  # identify compiles jax.value_and_grad of its loss anew in each call: a minute here
 def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
     xs, ys = np.linspace(0.005, 0.035, 3), np.linspace(-0.015, 0.015, 3)
     pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
@@ -75,6 +76,7 @@ def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
     assert fit.moduli["E"] == pytest.approx(E_true, rel=1e-6)
 
 
+@pytest.mark.long  # identify compiles jax.value_and_grad of its loss anew in each call: a minute here
 def test_end_time_cap_shortens_observe_and_identify(scene, monkeypatch):
     """``$PDJAX_T_END_MAX`` caps ``observe`` and ``identify`` as it caps ``simulate``: the
     capped observation is the first frames of the full one, and ``identify`` fits a full-length

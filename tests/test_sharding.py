@@ -7,6 +7,8 @@ each, ``jax.distributed`` with gloo collectives).  The tests below assert on wha
 measure.  Scene: the coarse SEN (eps = 10 mm, m = 3, a 30 x 48 bond grid), loaded fast
 enough that 432 bonds fail within 100 us (a run at eps = 2.5 mm would take minutes here).
 The two subprocesses run side by side (the fixture starts the 2-process run first).
+The tests on their measurements are marked ``long`` (about 3 minutes of compiles on 2 CPU
+cores: ``pytest -m long``, run by ``.ci/run``); the in-process checks at the end are not.
 """
 
 import json
@@ -55,12 +57,14 @@ def measured(tmp_path_factory):
     return m, tmp
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_sharded_force_equals_unsharded(measured):
     m, _ = measured
     for key in ("force_half", "force_full", "force_one"):
         assert m[key] <= TOL_FORCE, (key, m[key])
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_sharded_sen_run_with_failure_equals_unsharded(measured):
     m, _ = measured
     assert m["failed_bonds"] > 300  # failure is exercised
@@ -76,12 +80,14 @@ def test_sharded_sen_run_with_failure_equals_unsharded(measured):
     assert m["probe_pull_f2_last"] > 1e4
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_halo_copies_of_the_failure_mask_agree_with_their_owners(measured):
     m, _ = measured
     assert m["halo_broken_checked"] > 0  # broken bonds lie in the compared halo slots
     assert m["halo_mismatch"] == 0
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_gradients_through_a_sharded_rollout(measured):
     m, _ = measured
     assert m["grad_norm"] > 0
@@ -89,6 +95,7 @@ def test_gradients_through_a_sharded_rollout(measured):
     assert m["grad"] <= TOL_RUN
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_compiled_sharded_step_has_halo_exchange_and_no_gather(measured):
     m, _ = measured
     assert m["hlo_all-gather"] == 0 and m["hlo_all-to-all"] == 0
@@ -96,6 +103,7 @@ def test_compiled_sharded_step_has_halo_exchange_and_no_gather(measured):
     assert m["hlo_all-reduce"] >= 1  # the frame's psum/pmax
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_checkpoint_on_two_devices_resumes_on_four_and_on_one(measured):
     m, _ = measured
     for name in ("resume_4", "resume_1"):
@@ -107,12 +115,14 @@ def test_checkpoint_on_two_devices_resumes_on_four_and_on_one(measured):
         assert m[f"{name}_u"] <= TOL_RUN and m[f"{name}_series"] <= TOL_RUN
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_too_many_devices_is_a_clear_error(measured):
     m, _ = measured
     msg = m["too_many_devices"]
     assert "8 devices asked for" in msg and "4 cpu device" in msg and "XLA_FLAGS" in msg
 
 
+@pytest.mark.long  # the measured fixture: two subprocesses, minutes of compiles
 def test_two_processes_each_with_two_devices(measured):
     """``jax.distributed`` on localhost (gloo): each process writes its part; the joined
     parts equal the unsharded run."""
