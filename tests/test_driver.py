@@ -182,7 +182,8 @@ def test_a_traction_that_tears_the_body_warns(scene):
     """0.3.0: a traction of 3.5e9 Pa tore the loaded layer off (|u| = 1.1 m) without a word."""
     torn = scene.with_parameters(f0=3.5e9 / 50e-6)  # the paper's ramp reaches 3.5e9 Pa at 50 us
     with pytest.warns(UnphysicalDisplacementWarning, match="max \\|u\\| = .* exceeds 0.1 x"):
-        pdjax.simulate(torn, t_end=40e-6, dt=0.05e-6, save_every=10e-6, progress=False)
+        # saves every 100 steps as RUN (its compiled block); checked at each save
+        pdjax.simulate(torn, t_end=40e-6, dt=0.05e-6, save_every=5e-6, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnphysicalDisplacementWarning)
         pdjax.simulate(scene, **RUN)

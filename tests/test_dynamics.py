@@ -56,8 +56,11 @@ def test_energy_error_is_second_order_in_dt():
 
 def test_energy_balance_under_load():
     scene = small_sen(failure=True)
-    res = pdjax.simulate(scene, t_end=60e-6, dt=0.05e-6, save_every=20e-6, progress=False)
-    s = res.series
+    # saves every 100 steps (the block length other tests compile); the frames at t = 0, 20,
+    # 40, 60 us are the ones checked
+    res = pdjax.simulate(scene, t_end=60e-6, dt=0.05e-6, save_every=5e-6, progress=False)
+    s = {k: np.asarray(v)[::4] for k, v in res.series.items()}
+    np.testing.assert_allclose(s["t"], np.arange(4) * 20e-6, rtol=1e-12)
     assert s["external_work"][-1] > 0
     assert np.max(np.abs(s["energy_residual"][1:] / s["external_work"][1:])) < 1e-4
 
@@ -84,7 +87,8 @@ def test_new_constants_and_loads_do_not_recompile():
 
 
 def test_stencil_and_padded_runs_agree():
-    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=10e-6, progress=False)
+    # 100 steps a save: the block length of other tests' runs of this scene (one compile less)
+    kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False)
     a = pdjax.simulate(small_sen(), **kw)
     b = pdjax.simulate(small_sen(layout="padded"), **kw)
     ua, ub = a.snapshots["u"][-1], b.snapshots["u"][-1]

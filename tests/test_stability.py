@@ -2,7 +2,7 @@
 
 import re
 
-import jax
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -19,9 +19,15 @@ def noisy_plate(horizon=2.5e-3, failure=False):
     return scene, initial_state(scene.model, v0=v0)
 
 
+@eqx.filter_jit
+def _run(model, state, dt, steps):
+    """``steps`` steps (static) at ``dt`` (an argument: every dt of a model, one compile)."""
+    return rollout(model, state, dt, steps, 1)
+
+
 def growth(scene, state, dt, steps=600):
     model = scene.model
-    end, _ = jax.jit(lambda s: rollout(model, s, jnp.asarray(dt), steps, 1))(state)
+    end, _ = _run(model, state, jnp.asarray(dt), steps)
     e = lambda s: diagnostics.frame(model, s, dt, snapshot=False)[0]
     e1, e0 = e(end), e(state)
     return float(e1["kinetic_energy"] + e1["strain_energy"]) / float(e0["kinetic_energy"])

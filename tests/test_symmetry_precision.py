@@ -34,15 +34,18 @@ def test_half_domain_energy_and_force_match_full(failure):
 
 
 def test_half_domain_run_matches_full_run():
-    kw = dict(t_end=150e-6, dt=0.05e-6, save_every=50e-6, progress=False)
+    # saves every 100 steps (the block length other tests compile for this scene), compared
+    # at t = 0, 50, 100, 150 us
+    kw = dict(t_end=150e-6, dt=0.05e-6, save_every=5e-6, progress=False)
     full = pdjax.simulate(small_sen(), **kw)
     half = pdjax.simulate(small_sen(symmetric=True), **kw)
+    np.testing.assert_allclose(full.series["t"][::10], np.arange(4) * 50e-6, rtol=1e-12)
     upper = full.positions[:, 1] > 0
     uf, uh = full.snapshots["u"][-1][upper], half.snapshots["u"][-1]
     assert np.abs(uf - uh).max() <= 1e-9 * np.abs(uf).max()
     for k in ("strain_energy", "kinetic_energy", "external_work"):
-        np.testing.assert_allclose(half.series[k], full.series[k], rtol=1e-9, atol=1e-14)
-    np.testing.assert_array_equal(half.series["crack_tip"], full.series["crack_tip"])
+        np.testing.assert_allclose(half.series[k][::10], full.series[k][::10], rtol=1e-9, atol=1e-14)
+    np.testing.assert_array_equal(half.series["crack_tip"][::10], full.series["crack_tip"][::10])
 
 
 def test_float32_kahan_compensation_of_displacement():
