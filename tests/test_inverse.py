@@ -26,6 +26,7 @@ def scene():
     return small()
 
 
+@pytest.mark.long  # the reverse pass of observe at m = 4 compiles for a minute (the failure-on gradient below stays)
 def test_gradient_of_observe_matches_central_differences(scene):
     fn = observe_fn(scene, POINTS, 60e-6, save_every=5e-6)
     params = {"c": scene.material.c, "beta": scene.material.beta, "rho": scene.material.rho, "f0": 1e10}
