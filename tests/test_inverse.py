@@ -77,11 +77,12 @@ def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
     assert fit.moduli["E"] == pytest.approx(E_true, rel=1e-6)
 
 
-@pytest.mark.long  # identify compiles jax.value_and_grad of its loss anew in each call: a minute here
-def test_end_time_cap_shortens_observe_and_identify(scene, monkeypatch):
+def test_end_time_cap_shortens_observe_and_identify(monkeypatch):
     """``$PDJAX_T_END_MAX`` caps ``observe`` and ``identify`` as it caps ``simulate``: the
     capped observation is the first frames of the full one, and ``identify`` fits a full-length
-    record on those frames."""
+    record on those frames.  On the m = 2 plate (32 nodes): what is checked is the cap, not
+    the grid, and identify's compile of its loss's gradient is a few times shorter there."""
+    scene = small(m=2)
     full = pdjax.observe(scene, POINTS, 30e-6, save_every=5e-6)
     monkeypatch.setenv("PDJAX_T_END_MAX", "1e-5")
     capped = pdjax.observe(scene, POINTS, 30e-6, save_every=5e-6)
