@@ -61,8 +61,11 @@ def test_mirrored_observation_equals_the_full_plate(scene):
     assert np.all(np.sign(a[-1, below, 1]) == -1)  # the lower half moves down
 
 
-@pytest.mark.long  # identify compiles jax.value_and_grad of its loss anew in each call: a minute here
-def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
+def test_identify_recovers_c_and_beta_from_a_start_25_percent_off():
+    """On the m = 2 plate (32 nodes): identify's compile of its loss's gradient is a few
+    times shorter than at m = 4; the fit's answer is known exactly on any grid (the record is
+    the scene's own run at the true constants)."""
+    scene = small(m=2)
     xs, ys = np.linspace(0.005, 0.035, 3), np.linspace(-0.015, 0.015, 3)
     pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
     true = {"c": 1.1 * float(scene.material.c), "beta": 0.9 * float(scene.material.beta)}
@@ -73,7 +76,7 @@ def test_identify_recovers_c_and_beta_from_a_start_25_percent_off(scene):
     for k in true:
         assert fit.params[k] == pytest.approx(true[k], rel=1e-6)
     assert fit.loss_history[-1] < 1e-12 * fit.loss_history[0]
-    E_true = pdjax.calibration.virtual_tests.measure(true["c"], true["beta"], 0.01, 4)["E"]
+    E_true = pdjax.calibration.virtual_tests.measure(true["c"], true["beta"], 0.01, 2)["E"]
     assert fit.moduli["E"] == pytest.approx(E_true, rel=1e-6)
 
 
