@@ -339,7 +339,10 @@ def test_setup_commands_match_the_project():
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert setup[1] in ci, ".ci/run must run the README's test command"
     after = [line for line in ci[ci.index(setup[1]) + 1:] if line and not line.startswith("#")]
-    assert after == [".venv/bin/pytest -m readme"], ".ci/run runs the README's test command, then these blocks"
+    # then the tests the default run leaves out as long (every one of them runs in CI), then these blocks
+    assert after == [".venv/bin/pytest -m long", ".venv/bin/pytest -m readme"], after
+    assert "not long" in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["addopts"]
+    assert "`.venv/bin/pytest -m long`" in (ROOT / "README.md").read_text()
     assert "Python 3.11" in (ROOT / "README.md").read_text()
     assert admits(project["requires-python"], (3, 11)), project["requires-python"]
     declared = {re.split(r"[<>=!~ \[;]", r)[0].lower() for r in project["dependencies"]}
