@@ -55,6 +55,7 @@ def test_errors_of_a_run_end_in_one_line(tmp_path, capsys, monkeypatch, error, c
     assert text in _one_line(capsys.readouterr().err)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_a_second_run_keeps_the_first_unless_overwrite(tmp_path, capsys):
     """0.3.0 replaced an existing results file without a word."""
     out = str(tmp_path / "s.h5")

@@ -23,6 +23,7 @@ def cache_calls(monkeypatch):
     return calls
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_study_horizons_runs_summarises_and_reads_back(tmp_path, capsys, cache_calls):
     """The study at its defaults but tiny: one resumable float32 file of the mirrored half,
     its release-rate series, summary.json and the two tables on stdout.  At 20 us (load

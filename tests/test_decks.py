@@ -69,6 +69,7 @@ def test_bundled_decks_parse_and_build():
             assert (scene.meta["n_nodes"], scene.meta["n_bonds"]) == (nodes, bonds)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_sen_deck_is_the_sen_shortcut():
     deck = pdjax.load_deck("sen", ["horizon=1e-2"])
     short = pdjax.sen(horizon=1e-2, symmetric=True)
@@ -84,6 +85,7 @@ def test_sen_deck_is_the_sen_shortcut():
         np.testing.assert_array_equal(ra.series[k], rb.series[k])
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_pdjax_run_writes_results_xdmf_and_plot(tmp_path, capsys):
     deck = tmp_path / "small.toml"
     deck.write_text(SMALL)
@@ -99,6 +101,7 @@ def test_pdjax_run_writes_results_xdmf_and_plot(tmp_path, capsys):
     assert (tmp_path / "small.xdmf").exists() and (tmp_path / "small.png").exists()
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_xdmf_of_a_run_shows_every_node_as_a_cell(tmp_path):
     """The XDMF's structured grid (io/xdmf.py) holds each node's values in its cell."""
     import xml.etree.ElementTree as ET

@@ -91,6 +91,7 @@ def test_one_loop_runs_both_executions():
     assert not (PACKAGE / "parallel" / "run.py").exists()
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_an_existing_file_is_kept_unless_overwrite(tmp_path, scene):
     """0.3.0 overwrote an existing results file silently."""
     out = str(tmp_path / "run.h5")
@@ -125,6 +126,7 @@ def test_cli_out_may_not_overwrite_its_deck(tmp_path, capsys):
     assert deck.read_text() == text
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_empty_fields_are_refused_before_the_old_file_is_touched(tmp_path, scene):
     """0.3.0 accepted ``fields = []``, replaced the old file and failed after the whole run."""
     out = str(tmp_path / "run.h5")
@@ -135,6 +137,7 @@ def test_empty_fields_are_refused_before_the_old_file_is_touched(tmp_path, scene
     assert Path(out).read_bytes() == before
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_fields_without_u_save_their_snapshots_and_xdmf(tmp_path, scene):
     """0.3.0: ``fields=("damage",)`` saved no snapshot and then failed in write_xdmf."""
     out = str(tmp_path / "run.h5")
@@ -145,6 +148,7 @@ def test_fields_without_u_save_their_snapshots_and_xdmf(tmp_path, scene):
     assert os.path.exists(tmp_path / "run.xdmf")
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_resume_refuses_other_physics_naming_the_keys(tmp_path, scene):
     """0.3.0 resumed a run with f0 x 5 and k = 3 on top of the old one, attributes unchanged."""
     out = str(tmp_path / "run.h5")
@@ -220,6 +224,7 @@ def _start_writer(out):
     return proc
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_a_second_writer_is_refused_and_sigkill_resumes(tmp_path, scene):
     """0.3.0: two runs with the same out both wrote it (the first's file failed its checksum),
     and a run killed with SIGKILL could not be resumed ("file is already open for write").
@@ -280,6 +285,7 @@ def test_batches_end_at_snapshots_checkpoints_and_block_changes():
     assert batches([4] * 200, 0, 1000, 0, cap=64)[:2] == [(1, 4, 64), (65, 4, 64)]
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_batched_series_frames_equal_frame_by_frame(tmp_path, scene):
     """Series saved often and snapshots seldom: up to 64 series frames run in one compiled
     program (``advance_series``) and are written with one flush.  The series, snapshots and

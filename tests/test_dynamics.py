@@ -29,6 +29,7 @@ def energy_history(scene, u0, dt, n_inner, n_outer):
     return e0, total
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_free_vibration_conserves_energy():
     """No load, no failure, smooth initial strain ~1e-4, 4,000 steps at dt = 0.1 x the
     stable limit (about 2x the paper's dt/limit ratio): the total energy stays within 2e-4
@@ -43,6 +44,7 @@ def test_free_vibration_conserves_energy():
     assert abs(rel[-8:].mean() - rel[:8].mean()) < 1e-5
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_energy_error_is_second_order_in_dt():
     scene = small_sen(failure=False).with_parameters(f0=0.0)
     dt = 0.4 * pdjax.critical_time_step(scene.model)
@@ -86,6 +88,7 @@ def test_new_constants_and_loads_do_not_recompile():
         jax.monitoring.unregister_event_duration_listener(listener)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_stencil_and_padded_runs_agree():
     # 100 steps a save: the block length of other tests' runs of this scene (one compile less)
     kw = dict(t_end=30e-6, dt=0.05e-6, save_every=5e-6, progress=False)

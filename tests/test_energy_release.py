@@ -40,6 +40,7 @@ def balance(scene, u, v, t, center, half_widths):
         jnp.asarray(center), tuple(half_widths)).items()}
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_box_without_softening_dissipates_nothing(scenes):
     """F_B + P_B = dE_el,B/dt for any field without softened bonds (the flux identity)."""
     for scene in scenes:
@@ -50,6 +51,7 @@ def test_box_without_softening_dissipates_nothing(scenes):
         assert np.allclose(bal["dissipation"], 0.0, atol=1e-10 * np.abs(bal["flux"]).max())
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_mirrored_half_gives_the_full_body_balance(scenes):
     """The same symmetric field on the mirrored half and on the whole plate: equal flux,
     rates and convective term for boxes straddling the mirror line."""
@@ -64,6 +66,7 @@ def test_mirrored_half_gives_the_full_body_balance(scenes):
     assert np.allclose(a["dissipation"], a["softened_rate"], rtol=1e-9)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_whole_body_box_gives_external_power_minus_energy_rate(scenes):
     """A box holding the whole body: no flux, no convective term, and its dissipation is the
     external power minus the rate of change of K + PD_el (central differences of three
@@ -161,6 +164,7 @@ def test_opening_profile_of_a_mirrored_half_doubles_u2():
     assert np.allclose(deltaf, delta)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_band_of_rows_gives_the_whole_grid_balance(scenes):
     """Evaluating only the rows near the crack line (``band_rows``) changes no box term."""
     from pdjax.dynamics.energy_flux import band_rows

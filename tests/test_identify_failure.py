@@ -1,3 +1,4 @@
+import pytest
 """``identify`` with failure on: bonds break inside the observed window and the fit still
 recovers the constant that made the observations, to the accuracy its stopping rule gives."""
 
@@ -10,6 +11,7 @@ from pdjax.inverse.observe import interpolation
 T_END, SAVE = 40e-6, 10e-6
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_identify_recovers_c_while_bonds_break():
     """The 4 x 4 cm plate of tests/test_inverse.py at m = 2 (32 nodes of the mirrored half),
     loaded at f0 = 1e12 Pa/s to 20 us, failure at k = 2: 29 bonds are broken at 30 us and 33

@@ -61,6 +61,7 @@ def test_mirrored_observation_equals_the_full_plate(scene):
     assert np.all(np.sign(a[-1, below, 1]) == -1)  # the lower half moves down
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_identify_recovers_c_and_beta_from_a_start_25_percent_off():
     """On the m = 2 plate (32 nodes): identify's compile of its loss's gradient is a few
     times shorter than at m = 4; the fit's answer is known exactly on any grid (the record is
@@ -95,6 +96,7 @@ def test_end_time_cap_shortens_observe_and_identify(monkeypatch):
     assert fit.loss_history[0] < 1e-12  # the scene's own c on the frames up to the cap
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_gradient_with_failure_on_is_the_fixed_mask_derivative():
     """Failure on, loaded hard enough (f0 = 1e12 Pa/s to 20 us, m = 2: 32 nodes) that 19
     bonds break by 40 us (measured with simulate).  ``observe``'s gradient holds the

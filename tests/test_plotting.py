@@ -70,6 +70,7 @@ def test_figure_labels_the_time_of_the_frame_it_draws(drawn):
     assert title == "damage at t = 2.5 us"
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_pdjax_run_with_only_u_saved_writes_its_figure(tmp_path, capsys):
     """End to end: ``pdjax run`` of a deck with ``fields = ["u"]`` finishes with its PNG."""
     from test_decks import SMALL

@@ -37,6 +37,7 @@ def test_hdf5_layout_is_complete_and_reads_back(tmp_path, scene):
     assert back.attrs["horizon"] == scene.meta["horizon"]
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_cli_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "cli.h5"
     rc = main(["sen", "--horizon", "0.01", "--t-end", "2e-5", "--dt", "5e-8", "--save-every", "1e-5",
@@ -67,6 +68,7 @@ def test_bad_run_input_raises_before_compiling(scene, kwargs, match):
         pdjax.simulate(scene, **args)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_nan_stops_the_run_and_keeps_saved_frames(tmp_path, scene):
     """A NaN planted in the velocity reaches the state at the first step; the error names it."""
     import jax.numpy as jnp

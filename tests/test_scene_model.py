@@ -171,6 +171,7 @@ def test_clamped_edge_with_an_initial_velocity_conserves_energy():
     assert np.abs(np.asarray(frames["external_work"])).max() < 1e-9 * K0
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_mirrored_run_equals_the_full_body():
     crack = PreCrack((0.0, 0.0), (0.015, 0.0))
     loads = [Load("traction", EDGE("top"), (0.0, 4e6), "top", {"kind": "ramp_hold", "ramp_time": 1e-6}),

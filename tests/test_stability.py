@@ -40,6 +40,7 @@ def test_gershgorin_bound_is_below_the_power_estimate():
     assert g < p < 1.6 * g  # measured ratio 1.45
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 @pytest.mark.parametrize("failure", [False, True])
 def test_power_estimate_is_the_empirical_limit(failure):
     """Random velocities: bounded energy at 0.98 x the power-iteration limit, blow-up at
@@ -51,6 +52,7 @@ def test_power_estimate_is_the_empirical_limit(failure):
     assert not np.isfinite(g) or g > 1e3
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_blow_up_stops_the_run_with_a_message():
     """A dt past the limit (forced past the input check) ends in SimulationError, not NaN output.
 

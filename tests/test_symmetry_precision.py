@@ -18,6 +18,7 @@ def symmetric_field(x):
     return np.stack([u1, u2], axis=1)
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 @pytest.mark.parametrize("failure", [True, False])
 def test_half_domain_energy_and_force_match_full(failure):
     full, half = small_sen(failure=failure), small_sen(symmetric=True, failure=failure)
@@ -33,6 +34,7 @@ def test_half_domain_energy_and_force_match_full(failure):
     assert np.abs(g - fh).max() <= 1e-13 * np.abs(fh).max()
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_half_domain_run_matches_full_run():
     # saves every 100 steps (the block length other tests compile for this scene), compared
     # at t = 0, 50, 100, 150 us
@@ -48,6 +50,7 @@ def test_half_domain_run_matches_full_run():
     np.testing.assert_array_equal(half.series["crack_tip"][::10], full.series["crack_tip"][::10])
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_float32_kahan_compensation_of_displacement():
     """4,000 steps without failure: float32 displacements against float64.  Kahan
     summation of u += dt v cuts the error several-fold (measured at 20,000 steps:

@@ -70,6 +70,7 @@ def test_pulse_spread_is_exactly_quadratic_in_time(fit, setup):
     assert float(M2[-1] - M2_0) > 2 * float(M2_0)  # the pulse has moved well beyond its width
 
 
+@pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_gradient_through_the_stepper_matches_finite_differences(fit, setup):
     """d(c^2)/d(c, beta) by reverse mode through the checkpointed lax.scan, at a strain of
     1e-3 (a fifth of S_c: the nonlinearity shifts c^2 by 0.14%), against central
