@@ -51,7 +51,7 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
     u = domain.extend(state.u)
     masks = [m for p in model.probes for m in p.bond_masks]
     sums = model.kernel.frame_sums(u, bonds, mat, state.alive, masks)  # None: the generic path
-    alive = model.alive_mask(state.alive)  # over the part the bonds see
+    alive = model.alive_mask(state.alive)  # over the part the bonds see (unused ones compile away)
     S = soft = None
     if sums is None or (snapshot and "damage" in fields):
         S = bonds.bond_strain(u)
@@ -70,8 +70,7 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
         if alive is None:
             failed, fracture = jnp.zeros((), jnp.int32), jnp.zeros((), strain.dtype)
         else:
-            failed = node_total(sums["broken"])
-            fracture = mat.c * -jnp.expm1(-0.5 * model.k**2) * node_total(sums["broken_coef"])
+            failed, fracture = node_total(sums["broken"]), fracture_energy(model, node_total(sums["broken_coef"]))
         soft_any = lambda mask: own(sums["any"][next(i for i, m in enumerate(masks) if m is mask)], 0)
     kinetic = domain.total(0.5 * mat.rho * jnp.sum(bonds.node_volume * state.v**2))
     bad = jnp.sum(~jnp.isfinite(state.u)) + jnp.sum(~jnp.isfinite(state.v))
@@ -112,9 +111,13 @@ def broken_bonds(model, valid, alive, dtype, total=lambda x: x):
     if alive is None:
         return jnp.zeros((), jnp.int32), jnp.zeros((), dtype)
     broken = valid & ~alive
-    coef = model.bonds.coef
-    return total(jnp.sum(broken)), model.material.c * -jnp.expm1(-0.5 * model.k**2) * total(
-        jnp.sum(jnp.where(broken, coef, 0.0)))
+    return total(jnp.sum(broken)), fracture_energy(model, total(jnp.sum(jnp.where(broken, model.bonds.coef, 0.0))))
+
+
+def fracture_energy(model, broken_coef):
+    """The energy broken bonds held when they broke, ``g(k r_c) = c (1 - exp(-k^2/2))`` per
+    unit of their summed ``coef``."""
+    return model.material.c * -jnp.expm1(-0.5 * model.k**2) * broken_coef
 
 
 def energy_series(model, state, dt, kinetic, strain, fracture, work, failed, softened, finite) -> dict:
