@@ -80,7 +80,7 @@ def lattice_stencil(horizon: float, m: float, influence: str = "normalized") -> 
     d = stencil_offsets(m, half=False)
     n = np.linalg.norm(d, axis=1)
     r = n * h
-    w = np.asarray(bond_weight(r, horizon, h, influence), float)
+    w = np.asarray(bond_weight(d, horizon, h, influence), float)
     out = {"offsets": d, "r": r, "sqrt_r": np.sqrt(r), "unit": d / n[:, None], "weight": w,
            "density_weight": w / h**2, "crossing_weight": np.where(d[:, 1] > 0, 2.0 * w * d[:, 1] / h, 0.0),
            "h": h}

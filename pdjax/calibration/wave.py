@@ -116,7 +116,7 @@ def wave_cell(horizon: float, m: float, direction: str = "x", length: float | No
     full = lambda v: jnp.asarray(np.broadcast_to(v, (n_nodes, len(offsets))).copy(), jnp.float64)
     bonds = PaddedBonds(
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.ones(nbr.shape, bool),
-        coef=full(bond_weight(r, horizon, h, influence)), sqrt_r=full(np.sqrt(r)), inv_r=full(1.0 / r),
+        coef=full(bond_weight(offsets, horizon, h, influence)), sqrt_r=full(np.sqrt(r)), inv_r=full(1.0 / r),
         unit=jnp.asarray(np.broadcast_to(unit, (n_nodes, len(offsets), 2)).copy(), jnp.float64),
         node_volume=jnp.full((n_nodes, 1), h * h, jnp.float64))
     f64 = lambda v: jnp.asarray(v, jnp.float64)

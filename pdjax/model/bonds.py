@@ -10,21 +10,21 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .geometry import Grid, Notch, partial_area, stencil_offsets
+from .geometry import Grid, Notch, ball_volume, neighbour_fraction, stencil_offsets
 from .layout import BondLayout
 from .material import influence_value
 
 
 class PaddedBonds(BondLayout):
     """Neighbour table ``(N, K)`` with a mask (the reference layout).  State arrays are
-    ``(N, 2)``, node arrays ``(N,)``, bond arrays ``(N, K)``."""
+    ``(N, d)``, node arrays ``(N,)``, bond arrays ``(N, K)``."""
 
     neighbours: jnp.ndarray  # (N, K) int32; a free slot points at the node itself
     valid: jnp.ndarray  # (N, K) bool
     coef: jnp.ndarray  # (N, K)  J(r/eps)/(eps^3 pi) V_i V_j Vbar_ij
     sqrt_r: jnp.ndarray  # (N, K)
     inv_r: jnp.ndarray  # (N, K)
-    unit: jnp.ndarray  # (N, K, 2) e = (x_j - x_i)/|x_j - x_i|
+    unit: jnp.ndarray  # (N, K, d) e = (x_j - x_i)/|x_j - x_i|
     node_volume: jnp.ndarray  # (N, 1)
 
     @property
@@ -33,11 +33,11 @@ class PaddedBonds(BondLayout):
 
     @property
     def state_shape(self) -> tuple:
-        return (self.neighbours.shape[0], 2)
+        return (self.neighbours.shape[0], self.dim)
 
     @property
     def dim(self) -> int:
-        return 2
+        return self.unit.shape[-1]
 
     @property
     def energy_scale(self) -> float:
@@ -80,8 +80,7 @@ class PaddedBonds(BondLayout):
         return int(np.asarray(self.valid).sum()) // 2
 
     def bonds_between(self, grid, fixed):
-        I, J = grid.active_index
-        own = fixed[I, J]
+        own = fixed[grid.active_index]
         return ~own[:, None] & ~own[np.asarray(self.neighbours)]
 
     def bonds_crossing(self, grid, line_y: float):
@@ -91,69 +90,74 @@ class PaddedBonds(BondLayout):
 
     def gershgorin_bound(self, stiffness) -> float:
         """Each pair is stored at both nodes: the row sum of component ``a`` at node ``i`` is
-        ``sum_j 2 k_ij |e_a| (|e_x| + |e_y|)``."""
+        ``sum_j 2 k_ij |e_a| sum_b |e_b|``."""
         e = np.abs(np.asarray(self.unit))
         k = stiffness(2.0 * np.asarray(self.coef), np.asarray(self.inv_r)) * np.asarray(self.valid)
-        rows = np.stack([(2 * k * e[..., a] * e.sum(-1)).sum(1) for a in (0, 1)], -1)
+        rows = np.stack([(2 * k * e[..., a] * e.sum(-1)).sum(1) for a in range(self.dim)], -1)
         return float((rows / np.asarray(self.node_volume)).max())
 
 
 def grid_bond_table(grid: Grid, horizon: float, influence: str, notches: tuple[Notch, ...]):
     """Bonds of a grid as numpy arrays over the full stencil (both directions).
 
-    Returns ``(offsets (K, 2), valid (K, nx, ny))``: slot ``k`` of node ``p`` is the bond to
-    ``p + offsets[k]``; it is valid when both nodes exist and no notch cuts the segment."""
+    Returns ``(offsets (K, d), valid (K, *grid.shape))``: slot ``k`` of node ``p`` is the bond
+    to ``p + offsets[k]``; it is valid when both nodes exist and no notch cuts the segment."""
     m = horizon / grid.h
-    offsets = stencil_offsets(m, half=False)
+    offsets = stencil_offsets(m, half=False, dim=grid.dim)
     return offsets, valid_bonds(grid, offsets, notches)
 
 
 def valid_bonds(grid: Grid, offsets: np.ndarray, notches) -> np.ndarray:
-    """``(B, nx, ny)``: whether the bond from each grid node along each offset exists (both
-    ends active nodes, not crossing a notch)."""
-    nx, ny = grid.nx, grid.ny
+    """``(B, *grid.shape)``: whether the bond from each grid node along each offset exists
+    (both ends active nodes, not crossing a notch or a pre-crack)."""
+    shape = grid.shape
     pts = grid.points
-    valid = np.zeros((len(offsets), nx, ny), bool)
-    I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    for k, (dx, dy) in enumerate(offsets):
-        I2, J2 = I + dx, J + dy
-        inside = (I2 >= 0) & (I2 < nx) & (J2 >= 0) & (J2 < ny)
+    valid = np.zeros((len(offsets),) + shape, bool)
+    index = np.indices(shape)
+    for k, d in enumerate(offsets):
+        far = tuple(index[a] + d[a] for a in range(grid.dim))
+        inside = np.logical_and.reduce([(f >= 0) & (f < n) for f, n in zip(far, shape)])
         ok = inside & grid.active
-        ok[inside] &= grid.active[I2[inside], J2[inside]]
+        ok[inside] &= grid.active[tuple(f[inside] for f in far)]
         if notches:
-            q = pts + np.array([dx, dy]) * grid.h
+            q = pts + np.asarray(d) * grid.h
             for notch in notches:
                 ok &= ~notch.cuts(pts, q)
         valid[k] = ok
     return valid
 
 
-def bond_weight(r, horizon: float, h: float, influence: str):
-    """``J(r/eps)/(eps^3 pi) * h^4 * Vbar(r)``: the weight of one ordered pair."""
-    return influence_value(influence, r / horizon) / (horizon**3 * np.pi) * h**4 * partial_area(r, horizon, h)
+def bond_weight(offsets, horizon: float, h: float, influence: str):
+    """``J(r/eps)/(eps^(d+1) omega_d) * h^(2d) * Vbar``: the weight of one ordered pair, per
+    stencil offset ``(K, d)`` (``r = |d| h``; ``omega_d`` the unit ball's volume, ``pi`` in
+    2-D, so ``J/(eps^3 pi) h^4 Vbar(r)``)."""
+    offsets = np.asarray(offsets)
+    d = offsets.shape[1]
+    r = np.linalg.norm(offsets, axis=1) * h
+    return (influence_value(influence, r / horizon) / (horizon ** (d + 1) * ball_volume(d)) * h ** (2 * d)
+            * neighbour_fraction(offsets, horizon, h))
 
 
 def padded_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Notch, ...] = (),
                  dtype=jnp.float64) -> PaddedBonds:
     """Build the padded neighbour table of a grid body (capacity = full stencil size)."""
     offsets, valid = grid_bond_table(grid, horizon, influence, notches)
-    I, J = grid.active_index
-    N = len(I)
-    index = -np.ones((grid.nx, grid.ny), np.int64)
-    index[I, J] = np.arange(N)
-    K = len(offsets)
+    nodes = grid.active_index
+    N = len(nodes[0])
+    index = -np.ones(grid.shape, np.int64)
+    index[nodes] = np.arange(N)
+    K, dim = offsets.shape
     nbr = np.empty((N, K), np.int64)
     ok = np.empty((N, K), bool)
-    for k, (dx, dy) in enumerate(offsets):
-        ok[:, k] = valid[k][I, J]
-        I2 = np.clip(I + dx, 0, grid.nx - 1)
-        J2 = np.clip(J + dy, 0, grid.ny - 1)
-        nbr[:, k] = np.where(ok[:, k], index[I2, J2], np.arange(N))
+    for k, d in enumerate(offsets):
+        ok[:, k] = valid[k][nodes]
+        far = tuple(np.clip(nodes[a] + d[a], 0, grid.shape[a] - 1) for a in range(dim))
+        nbr[:, k] = np.where(ok[:, k], index[far], np.arange(N))
     r = np.linalg.norm(offsets, axis=1) * grid.h
     unit = offsets / np.linalg.norm(offsets, axis=1)[:, None]
     f = lambda a: jnp.asarray(np.broadcast_to(a, (N, K)).copy(), dtype)
     return PaddedBonds(
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.asarray(ok),
-        coef=f(bond_weight(r, horizon, grid.h, influence)), sqrt_r=f(np.sqrt(r)), inv_r=f(1.0 / r),
-        unit=jnp.asarray(np.broadcast_to(unit, (N, K, 2)).copy(), dtype),
-        node_volume=jnp.full((N, 1), grid.h**2, dtype))
+        coef=f(bond_weight(offsets, horizon, grid.h, influence)), sqrt_r=f(np.sqrt(r)), inv_r=f(1.0 / r),
+        unit=jnp.asarray(np.broadcast_to(unit, (N, K, dim)).copy(), dtype),
+        node_volume=jnp.full((N, 1), grid.h**dim, dtype))

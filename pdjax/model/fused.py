@@ -4,7 +4,7 @@ Every bond is evaluated at both of its nodes, so that each node's force is a sum
 own stencil and nothing bond-shaped is written but the failure mask::
 
     f(p) = sum_b e_b [t_b(p) - t_b(p - d_b)],
-    t_b(p) = 2 J/(eps^3 pi) h^4 Vbar_b * sqrt(r_b) g'(sqrt(r_b) S_b(p)) / (r_b V).
+    t_b(p) = 2 J/(eps^(d+1) omega_d) h^(2d) Vbar_b * sqrt(r_b) g'(sqrt(r_b) S_b(p)) / (r_b V).
 
 ``t_b(p - d_b)`` is recomputed at ``p`` from ``u(p)`` and ``u(p - d_b)`` rather than stored
 and shifted: twice the arithmetic, but the whole step becomes one XLA loop fusion whose
@@ -14,7 +14,8 @@ two thirds of its rate at 0.625 mm).  With the per-offset constants folded in, a
 ``z = du . a_b``, one ``exp`` and the accumulation (``Material.well_slope``).
 
 The failure mask travels packed (``StencilBonds.pack``, a ``PackedMask``), one bit per bond;
-a mask given as a boolean ``(B, nx, ny)`` array is read as it is and returned boolean.  The result equals
+a mask given as a boolean bond array is read as it is and returned boolean.  The loops run
+over the stencil's offsets and the state's components, so one code serves 2-D and 3-D.  The result equals
 ``energy.internal_force`` (``-grad PD / V``) to round-off; ``tests/test_energy.py`` pins it.
 """
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .layout import PackedMask
+from .stencil import project
 
 
 def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
@@ -32,23 +34,24 @@ def bond_force_magnitude(S, sqrt_r, inv_r, weight, material):
 
 
 def _offset_constants(bonds, material):
-    """Per offset ``(dx, dy, a_x, a_y, c_x, c_y)``: ``z = sqrt(beta) sqrt(r) S = du . a`` and
-    the force on ``p`` is ``c * well_slope(z)``."""
+    """Per offset ``(d, a, f)``: ``z = sqrt(beta) sqrt(r) S = du . a`` and the force on ``p``
+    is ``f * well_slope(z)`` (``a`` and ``f`` one value per component)."""
     root_beta = jnp.sqrt(material.beta)
     scale = 2.0 * material.c * root_beta / bonds.node_volume
     out = []
-    for (dx, dy), (ex, ey), ir, sr, w in zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
-                                             bonds.offset_sqrt_r, bonds.offset_weight):
+    for d, e, ir, sr, w in zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
+                               bonds.offset_sqrt_r, bonds.offset_weight):
         a = sr * ir * root_beta
         c = (w * sr * ir) * scale
-        out.append((dx, dy, ex * a, ey * a, c * ex, c * ey))
+        out.append((d, [x * a for x in e], [c * x for x in e]))
     return out
 
 
 def fused_force(u, bonds, material, alive=None, k: float | None = None, breakable=None):
-    """``L(u)`` (2, nx, ny) in N/m^3 for a ``StencilBonds`` layout (mirrored or not).
+    """``L(u)`` in the state shape, N/m^3, for a ``StencilBonds`` layout (2-D or 3-D,
+    mirrored or not).
 
-    ``alive`` is a ``PackedMask`` or a boolean ``(B, nx, ny)`` mask (default: every valid
+    ``alive`` is a ``PackedMask`` or a boolean bond mask (default: every valid
     bond), read as it is.  With ``k``, also applies irreversible failure
     in the same pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds
     outside ``breakable`` exempt) before the force, and returns ``(force, alive)`` with
@@ -58,19 +61,20 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     fixed_at = None if k is None or breakable is None else _mask_views(bonds, breakable)
     ue = bonds.extend(u)
     at = bonds.padded_views(ue)
-    fx = jnp.zeros_like(ue[0])
-    fy = jnp.zeros_like(ue[1])
+    f = [jnp.zeros_like(ue[c]) for c in range(bonds.dim)]
     survivors = []
     share = bonds.share if bonds.ghost_rows else None
-    for b, (dx, dy, ax, ay, cx, cy) in enumerate(_offset_constants(bonds, material)):
-        ahead, behind = at(dx, dy), at(-dx, -dy)
-        z_out = (ahead[0] - ue[0]) * ax + (ahead[1] - ue[1]) * ay  # the bond p -> p + d
-        z_in = (ue[0] - behind[0]) * ax + (ue[1] - behind[1]) * ay  # the bond p - d -> p
-        on_out, on_in = on_at(b, 0, 0), on_at(b, -dx, -dy)
+    here = (0,) * bonds.dim
+    for b, (d, a, cf) in enumerate(_offset_constants(bonds, material)):
+        back = tuple(-x for x in d)
+        ahead, behind = at(*d), at(*back)
+        z_out = project(ahead, ue, a)  # the bond p -> p + d
+        z_in = project(ue, behind, a)  # the bond p - d -> p
+        on_out, on_in = on_at(b, here), on_at(b, back)
         if k is not None:
             keep_out, keep_in = material.surviving_z(z_out, k), material.surviving_z(z_in, k)
             if fixed_at is not None:  # bonds outside ``breakable`` survive any strain
-                keep_out, keep_in = keep_out | ~fixed_at(b, 0, 0), keep_in | ~fixed_at(b, -dx, -dy)
+                keep_out, keep_in = keep_out | ~fixed_at(b, here), keep_in | ~fixed_at(b, back)
             on_out, on_in = on_out & keep_out, on_in & keep_in
             survivors.append(on_out)
         t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
@@ -79,9 +83,8 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
             t_out = t_out * share[b]
             t_in = t_in * bonds.share_behind(b)
         net = t_out - t_in
-        fx = fx + cx * net
-        fy = fy + cy * net
-    force = bonds.fold(jnp.stack([fx, fy]))
+        f = [fc + c * net for fc, c in zip(f, cf)]
+    force = bonds.fold(jnp.stack(f))
     if k is None:
         return force
     survivors = jnp.stack(survivors)
@@ -89,21 +92,27 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
 
 
 def _rows_views(bonds, mask):
-    """``on(b, dx, dy)`` of a bond mask ``(B, 1, ny)`` that is the same in every column (a
-    horizontal line's crossing bonds): only the row moves, no copy of the grid is made."""
+    """``on(b, d)`` of a bond mask ``(B, 1, ny[, 1])`` that is the same in every column (a
+    plane ``x2 = const``'s crossing bonds): only the row moves, no copy of the grid is made."""
     ny = mask.shape[2]
-    return lambda b, dx, dy: (mask[b] if dy == 0 else
-                              jnp.pad(mask[b], ((0, 0), (max(-dy, 0), max(dy, 0))))[:, max(dy, 0):max(dy, 0) + ny])
+
+    def on(b, d):
+        dy = d[1]
+        if dy == 0:
+            return mask[b]
+        pad = ((0, 0), (max(-dy, 0), max(dy, 0))) + ((0, 0),) * (bonds.dim - 2)
+        return jnp.pad(mask[b], pad)[:, max(dy, 0):max(dy, 0) + ny]
+    return on
 
 
 def _mask_views(bonds, mask):
-    """``on(b, dx, dy)``: offset ``b``'s slot of a bond mask (a ``PackedMask`` or boolean) at
-    ``p + (dx, dy)``, False beyond the grid."""
+    """``on(b, d)``: offset ``b``'s slot of a bond mask (a ``PackedMask`` or boolean) at
+    ``p + d``, False beyond the grid."""
     if isinstance(mask, PackedMask):
         at = bonds.padded_views(mask.words)
-        return lambda b, dx, dy: ((at(dx, dy)[b // 32] >> (b % 32)) & 1) == 1
+        return lambda b, d: ((at(*d)[b // 32] >> (b % 32)) & 1) == 1
     at = bonds.padded_views(mask)
-    return lambda b, dx, dy: at(dx, dy)[b]
+    return lambda b, d: at(*d)[b]
 
 
 def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
@@ -133,13 +142,15 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
     broken = jnp.zeros(ue.shape[1:], jnp.int32)
     soft = jnp.zeros(ue.shape[1:], bool)
     anys = [soft] * len(masks)
-    for b, ((dx, dy), (ex, ey), ir, sr, w) in enumerate(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
-                                                            bonds.offset_sqrt_r, bonds.offset_weight)):
-        ahead, behind = at(dx, dy), at(-dx, -dy)
-        S_out = ((ahead[0] - ue[0]) * ex + (ahead[1] - ue[1]) * ey) * ir  # the bond p -> p + d
-        S_in = ((ue[0] - behind[0]) * ex + (ue[1] - behind[1]) * ey) * ir  # the bond p - d -> p
-        valid_out, valid_in = valid_at(b, 0, 0), valid_at(b, -dx, -dy)
-        live_out, live_in = on_at(b, 0, 0), on_at(b, -dx, -dy)
+    here = (0,) * bonds.dim
+    for b, (d, e, ir, sr, w) in enumerate(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
+                                              bonds.offset_sqrt_r, bonds.offset_weight)):
+        back = tuple(-x for x in d)
+        ahead, behind = at(*d), at(*back)
+        S_out = project(ahead, ue, e) * ir  # the bond p -> p + d
+        S_in = project(ue, behind, e) * ir  # the bond p - d -> p
+        valid_out, valid_in = valid_at(b, here), valid_at(b, back)
+        live_out, live_in = on_at(b, here), on_at(b, back)
         soft_out = valid_out & ((material.strain_measure(S_out) >= critical[b]) | ~live_out)
         soft_in = valid_in & ((material.strain_measure(S_in) >= critical[b]) | ~live_in)
         soft = soft | soft_out | soft_in
@@ -148,6 +159,6 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
         gone = valid_out & ~live_out
         broken = broken + gone
         broken_coef = broken_coef + jnp.where(gone, coef, 0.0)
-        anys = [a | (soft_out & m(b, 0, 0)) | (soft_in & m(b, -dx, -dy)) for a, m in zip(anys, mask_at)]
+        anys = [a | (soft_out & m(b, here)) | (soft_in & m(b, back)) for a, m in zip(anys, mask_at)]
     return {"energy": energy, "broken": broken, "broken_coef": broken_coef, "soft": bonds.rows(soft),
             "any": [bonds.rows(a) for a in anys]}

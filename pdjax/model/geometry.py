@@ -1,17 +1,20 @@
-"""Uniform square grids, the horizon stencil, partial areas and notches (host-side numpy).
+"""Uniform square and cubic grids, the horizon stencil, partial areas and volumes, notches
+(host-side numpy).
 
-Nodes sit at cell centres ``x_i = x0 + (i + 1/2) h``, ``y_j = y0 + (j + 1/2) h`` of a
-``nx`` by ``ny`` grid; arrays over the grid are indexed ``[i, j]`` (x first).  Neighbours are
-strict, ``|x_j - x_i| < eps`` (NLMech), and each bond carries the partial-area factor
+Nodes sit at cell centres ``x_i = x0 + (i + 1/2) h``, ``y_j = y0 + (j + 1/2) h`` (and
+``z_k = z0 + (k + 1/2) h`` in 3-D); arrays over the grid are indexed ``[i, j(, k)]`` (x
+first).  Neighbours are strict, ``|x_j - x_i| < eps`` (NLMech), and each bond carries the
+fraction ``Vbar`` of the neighbour's cell inside the horizon: in 2-D NLMech's ramp
 
     Vbar(r) = 1                      if r <= eps - h/2,
-              (eps + h/2 - r) / h    otherwise
+              (eps + h/2 - r) / h    otherwise,
 
-(docs/model.md, "Discretisation").
+in 3-D the exact cube-ball overlap (``partial_volume``; docs/model.md, "Discretisation").
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,15 +83,34 @@ class Slit:
 
 @dataclass(frozen=True)
 class Grid:
-    """A uniform grid of ``nx * ny`` cells of side ``h`` with lower-left corner ``(x0, y0)``,
-    and the mask of cells that hold a node (cells inside a notch hold none)."""
+    """A uniform grid of cells of side ``h`` with lower corner ``(x0, y0[, z0])``, and the mask
+    of cells that hold a node (cells inside a notch or a hole hold none).  The dimension is
+    the mask's: ``active`` is ``(nx, ny)`` in 2-D and ``(nx, ny, nz)`` in 3-D."""
 
     nx: int
     ny: int
     h: float
     x0: float
     y0: float
-    active: np.ndarray  # (nx, ny) bool
+    active: np.ndarray  # (nx, ny) or (nx, ny, nz) bool
+    z0: float = 0.0
+
+    @property
+    def dim(self) -> int:
+        return self.active.ndim
+
+    @property
+    def shape(self) -> tuple:
+        return self.active.shape
+
+    @property
+    def nz(self) -> int:
+        """Cells along x3 (1 in 2-D)."""
+        return self.active.shape[2] if self.dim == 3 else 1
+
+    @property
+    def origin(self) -> tuple:
+        return (self.x0, self.y0, self.z0)[:self.dim]
 
     @property
     def xs(self) -> np.ndarray:
@@ -99,25 +121,33 @@ class Grid:
         return self.y0 + (np.arange(self.ny) + 0.5) * self.h
 
     @property
-    def points(self) -> np.ndarray:
-        """``(nx, ny, 2)`` cell centres, m."""
-        X, Y = np.meshgrid(self.xs, self.ys, indexing="ij")
-        return np.stack([X, Y], axis=-1)
+    def zs(self) -> np.ndarray:
+        return self.z0 + (np.arange(self.nz) + 0.5) * self.h
 
     @property
-    def active_index(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(I, J)`` grid indices of the nodes, in the order of ``positions``."""
+    def axes(self) -> tuple:
+        """The cell-centre coordinates along each axis."""
+        return (self.xs, self.ys, self.zs)[:self.dim]
+
+    @property
+    def points(self) -> np.ndarray:
+        """``(nx, ny[, nz], d)`` cell centres, m."""
+        return np.stack(np.meshgrid(*self.axes, indexing="ij"), axis=-1)
+
+    @property
+    def active_index(self) -> tuple:
+        """``(I, J[, K])`` grid indices of the nodes, in the order of ``positions``."""
         return np.nonzero(self.active)
 
     @property
     def positions(self) -> np.ndarray:
-        """``(N, 2)`` node positions, m."""
+        """``(N, d)`` node positions, m."""
         return self.points[self.active_index]
 
 
 def cell_index(points, h: float, origin) -> np.ndarray:
-    """``(N, 2)`` grid indices ``(i, j)`` of nodes at the cell centres ``origin + (i + 1/2, j +
-    1/2) h`` (the one place a node's cell is computed from its position)."""
+    """``(N, d)`` grid indices ``(i, j[, k])`` of nodes at the cell centres ``origin + (i + 1/2,
+    j + 1/2, ...) h`` (the one place a node's cell is computed from its position)."""
     return np.rint((np.asarray(points, float) - np.asarray(origin, float)) / h - 0.5).astype(np.int64)
 
 
@@ -134,27 +164,86 @@ def rectangle_grid(width: float, height: float, h: float, x0: float = 0.0, y0: f
     return Grid(nx, ny, h, x0, y0, active)
 
 
-def stencil_offsets(m: float, half: bool) -> np.ndarray:
-    """Integer offsets ``d != 0`` with ``|d| h < eps = m h`` (strict).
+def box_grid(size, h: float, origin=(0.0, 0.0, 0.0), holes: tuple = ()) -> Grid:
+    """Cell-centred 3-D grid over the box ``origin + [0, width] x [0, height] x [0, depth]``
+    (``size``); ``h`` must divide each side.  Cells inside a hole hold no node."""
+    counts = [int(round(s / h)) for s in size]
+    for n, s in zip(counts, size):
+        if n < 1 or abs(n * h - s) > 1e-9 * s:
+            raise ValueError(f"the grid spacing h = {h:g} m must divide the box {' x '.join(f'{x:g}' for x in size)} m")
+    x0, y0, z0 = (float(o) for o in origin)
+    grid = Grid(counts[0], counts[1], h, x0, y0, np.ones(counts, bool), z0)
+    active = np.ones(counts, bool)
+    for hole in holes:
+        active &= ~hole.contains(grid.points)
+    return Grid(counts[0], counts[1], h, x0, y0, active, z0)
 
-    ``half=True`` keeps one of each pair ``{d, -d}`` (``dy > 0``, or ``dy == 0`` and
-    ``dx > 0``): the unique bonds of a grid."""
+
+def stencil_offsets(m: float, half: bool, dim: int = 2) -> np.ndarray:
+    """Integer offsets ``d != 0`` with ``|d| h < eps = m h`` (strict), ``(K, dim)``.
+
+    Ordered by ``dy``, then (in 3-D) ``dz``, then ``dx``.  ``half=True`` keeps one of each
+    pair ``{d, -d}``, the one whose first nonzero of ``(dy, dz, dx)`` is positive (in 2-D:
+    ``dy > 0``, or ``dy == 0`` and ``dx > 0``): the unique bonds of a grid.  Every kept
+    offset has ``dy >= 0``, which the mirror about ``x2 = 0`` relies on."""
     R = int(np.ceil(m))
     out = []
-    for dy in range(-R, R + 1):
-        for dx in range(-R, R + 1):
-            if (dx, dy) == (0, 0) or dx * dx + dy * dy >= m * m * (1 - 1e-12):
-                continue
-            if half and not (dy > 0 or (dy == 0 and dx > 0)):
-                continue
-            out.append((dx, dy))
+    for key in itertools.product(range(-R, R + 1), repeat=dim):  # (dy, [dz,] dx)
+        d = (key[-1],) + key[:-1]  # (dx, dy[, dz])
+        if not any(d) or sum(x * x for x in d) >= m * m * (1 - 1e-12):
+            continue
+        if half and next(x for x in key if x) < 0:
+            continue
+        out.append(d)
     return np.array(out, dtype=int)
 
 
 def partial_area(r, horizon: float, h: float):
-    """``Vbar(r)``: the fraction of a neighbour cell inside the horizon (NLMech)."""
+    """``Vbar(r)``: the fraction of a neighbour cell inside the horizon (NLMech's 2-D rule)."""
     r = np.asarray(r, float)
     return np.where(r <= horizon - 0.5 * h, 1.0, (horizon + 0.5 * h - r) / h)
+
+
+#: Quadrature points per side of a cell face in ``partial_volume``.
+PARTIAL_VOLUME_POINTS = 128
+
+
+def partial_volume(offsets, m: float, n: int = PARTIAL_VOLUME_POINTS) -> np.ndarray:
+    """``Vbar(d)`` in 3-D: the exact fraction of the neighbour cell ``d + [-1/2, 1/2]^3`` (in
+    units of ``h``) inside the ball of radius ``m = eps / h``, per offset ``(K, 3)``.
+
+    A cell whose far corner is inside the ball counts 1.  Otherwise the overlap is
+    integrated over a face of the cell by the ``n x n`` midpoint rule, the chord across the
+    cell exact at each point: ``|[z0, z1] & [-s, s]|`` with ``s = sqrt(m^2 - x^2 - y^2)``
+    (``x, y`` the two smallest of ``|d|``, so that the 48 symmetric images of a cell get the
+    same value).  The chord is continuous with a square-root edge; at ``n = 128`` the
+    fraction is within 2e-5 of a brute-force count (``tests/test_dim3.py``).  The 2-D ramp ``partial_area`` is a distance-only
+    approximation of the same quantity; in 3-D a cell's overlap depends on the direction
+    too (a cell on an axis and one on a diagonal at the same distance differ by up to 0.1)."""
+    d = np.sort(np.abs(np.asarray(offsets, float)), axis=1)  # the same rule for every symmetric image
+    out = np.ones(len(d))
+    far = np.linalg.norm(d + 0.5, axis=1)
+    t = (np.arange(n) + 0.5) / n - 0.5
+    for k in np.nonzero(far > m)[0]:
+        x = d[k, 0] + t[:, None]
+        y = d[k, 1] + t[None, :]
+        s = np.sqrt(np.maximum(m * m - x * x - y * y, 0.0))
+        z0, z1 = d[k, 2] - 0.5, d[k, 2] + 0.5
+        out[k] = np.clip(np.minimum(z1, s) - np.maximum(z0, -s), 0.0, None).mean()
+    return out
+
+
+def neighbour_fraction(offsets, horizon: float, h: float) -> np.ndarray:
+    """``Vbar`` of each offset ``(K, d)``: ``partial_area`` in 2-D, ``partial_volume`` in 3-D."""
+    offsets = np.asarray(offsets)
+    if offsets.shape[1] == 2:
+        return partial_area(np.linalg.norm(offsets, axis=1) * h, horizon, h)
+    return partial_volume(offsets, horizon / h)
+
+
+def ball_volume(dim: int) -> float:
+    """``omega_d``, the volume of the unit ball: ``pi`` in 2-D, ``4 pi / 3`` in 3-D."""
+    return {2: np.pi, 3: 4.0 * np.pi / 3.0}[dim]
 
 
 @dataclass(frozen=True)

@@ -36,13 +36,13 @@ COMPRESSION = ("cohesive", "elastic")
 POISSON = 0.25
 
 
-def influence_moment(influence: str) -> float:
-    """``M = int_0^1 r^2 J(r) dr`` for the named influence function."""
-    if influence == "normalized":
-        return 1.0
-    if influence == "paper":
-        return 1.0 / 12.0
-    raise ValueError(f"unknown influence {influence!r}; choose one of {INFLUENCES}")
+def influence_moment(influence: str, dim: int = 2) -> float:
+    """``M_d = int_0^1 r^d J(r) dr`` for the named influence function: ``M = M_2`` (1 for
+    ``"normalized"``, 1/12 for ``"paper"``), and ``M_3`` (0.6 and 1/20) in 3-D."""
+    if influence not in INFLUENCES:
+        raise ValueError(f"unknown influence {influence!r}; choose one of {INFLUENCES}")
+    scale = 12.0 if influence == "normalized" else 1.0  # J = scale (1 - r)
+    return scale / ((dim + 1) * (dim + 2))
 
 
 def influence_value(influence: str, r):

@@ -1,17 +1,19 @@
 """The grid-stencil bond layout: one shared stencil of offsets, shifted arrays, no gathers.
 
-On a uniform grid every node sees the same offsets ``d`` with ``|d| h < eps``.  Only half
-of them are kept (``dy > 0``, or ``dy == 0`` and ``dx > 0``), so each unique bond is stored
-and computed once; its weight carries the factor 2 of the double integral in ``PD^eps``.
-Bond-shaped arrays are ``(B, nx, ny)``: slot ``[b, i, j]`` is the bond from node ``(i, j)``
-to ``(i + dx_b, j + dy_b)``.  The state is component-major, ``(2, nx, ny)``; grid cells
-without a node (inside a notch) carry no bond and stay at rest.
+On a uniform grid (2-D or 3-D) every node sees the same offsets ``d`` with ``|d| h < eps``.
+Only half of them are kept (``geometry.stencil_offsets``: the first nonzero of ``(dy, dz,
+dx)`` positive), so each unique bond is stored and computed once; its weight carries the
+factor 2 of the double integral in ``PD^eps``.  Bond-shaped arrays are ``(B, nx, ny[, nz])``:
+slot ``[b, i, j(, k)]`` is the bond from node ``(i, j(, k))`` to that node plus ``d_b``.  The
+state is component-major, ``(d, nx, ny[, nz])``; grid cells without a node (inside a notch
+or a hole) carry no bond and stay at rest.  The dimension is data: the length of the
+offsets; no method branches on it.
 
 The per-offset constants (``sqrt(r)``, ``e``, ``1/r`` and the weight) are Python floats
 compiled into the program; the only per-bond array is the boolean mask ``valid``.
 
 Mirror symmetry (``ghost_rows = R > 0``): for a body and load symmetric about ``x2 = 0``
-with ``u1`` even and ``u2`` odd, only the upper half is integrated.  The bond grid is the
+with ``u1`` (and ``u3``) even and ``u2`` odd, only the upper half is integrated.  The bond grid is the
 upper half plus ``R`` ghost rows below the line holding the mirror image
 ``(u1, -u2)`` of the first ``R`` rows.  Ghost-to-ghost bonds are dropped and bonds crossing
 the line get half weight, so the energy is exactly half of the full body's,
@@ -31,6 +33,14 @@ from .geometry import Grid, Notch, stencil_offsets
 from .layout import BONDS, HOST, BondLayout, PackedMask, field
 
 
+def project(ahead, here, a):
+    """``(ahead - here) . a`` over the components (the leading axis), summed in order."""
+    out = (ahead[0] - here[0]) * a[0]
+    for c in range(1, len(a)):
+        out = out + (ahead[c] - here[c]) * a[c]
+    return out
+
+
 class StencilBonds(BondLayout):
     """Half-stencil bonds of a grid body (optionally its mirrored upper half).
 
@@ -38,10 +48,10 @@ class StencilBonds(BondLayout):
     ``offsets``: ``offset_sqrt_r`` (``sqrt(r)``), ``offset_inv_r`` (``1/r``), ``offset_unit``
     (``e``) and ``offset_weight`` (``2 J/(eps^3 pi) h^4 Vbar``, the unshared ``coef``)."""
 
-    valid: jnp.ndarray = field(shard=BONDS)  # (B, nx, ny) bool, over the bond grid (ghost rows included)
-    share: jnp.ndarray  # (B, 1, ny) 1, or 1/2 for bonds crossing a mirror line
-    index: jnp.ndarray = field(shard=HOST)  # (2, N) int32 state-grid indices (i, j) of the N nodes
-    offsets: tuple = eqx.field(static=True)  # ((dx, dy), ...)
+    valid: jnp.ndarray = field(shard=BONDS)  # (B, nx, ny[, nz]) bool, over the bond grid (ghost rows included)
+    share: jnp.ndarray  # (B, 1, ny[, 1]) 1, or 1/2 for bonds crossing a mirror line
+    index: jnp.ndarray = field(shard=HOST)  # (d, N) int32 state-grid indices (i, j[, k]) of the N nodes
+    offsets: tuple = eqx.field(static=True)  # ((dx, dy[, dz]), ...)
     offset_weight: tuple = eqx.field(static=True)
     offset_sqrt_r: tuple = eqx.field(static=True)
     offset_unit: tuple = eqx.field(static=True)
@@ -61,19 +71,29 @@ class StencilBonds(BondLayout):
 
     @property
     def reach(self) -> int:
-        return max(max(abs(dx), dy) for dx, dy in self.offsets)
+        return max(max(abs(x) for x in d) for d in self.offsets)
 
     @property
     def state_shape(self) -> tuple:
-        return (2, self.nx, self.ny - self.ghost_rows)
+        grid = list(self.valid.shape[1:])
+        grid[1] -= self.ghost_rows
+        return (self.dim,) + tuple(grid)
 
     @property
     def dim(self) -> int:
-        return 2
+        return len(self.offsets[0])
+
+    def _per_offset(self, values):
+        """Per-offset floats as a ``(B, 1, ..., 1)`` array that broadcasts to the bond shape."""
+        return jnp.asarray(values, self.dtype).reshape((-1,) + (1,) * self.dim)
+
+    def _signs(self, dtype):
+        """The mirror image's sign per component, ``(d, 1, ..., 1)``: ``u2`` is odd."""
+        return jnp.asarray([-1.0 if c == 1 else 1.0 for c in range(self.dim)], dtype).reshape((-1,) + (1,) * self.dim)
 
     @property
     def node_volume(self) -> float:
-        return self.h**2
+        return self.h**self.dim
 
     @property
     def energy_scale(self) -> float:
@@ -82,46 +102,49 @@ class StencilBonds(BondLayout):
 
     @property
     def coef(self):
-        return jnp.asarray(self.offset_weight, self.dtype)[:, None, None] * self.share
+        return self._per_offset(self.offset_weight) * self.share
 
     @property
     def sqrt_r(self):
-        return jnp.asarray(self.offset_sqrt_r, self.dtype)[:, None, None]
+        return self._per_offset(self.offset_sqrt_r)
 
     @property
     def n_bonds(self) -> int:
         return int(np.asarray(self.valid).sum())
 
+    @property
+    def _nodes(self) -> tuple:
+        return tuple(self.index[a] for a in range(self.dim))
+
     def to_state(self, u):
-        """``(N, 2)`` node array to the ``(2, nx, ny)`` state (zero in empty cells)."""
+        """``(N, d)`` node array to the ``(d, nx, ny[, nz])`` state (zero in empty cells)."""
         u = jnp.asarray(u)
-        return jnp.zeros(self.state_shape, u.dtype).at[:, self.index[0], self.index[1]].set(u.T)
+        return jnp.zeros(self.state_shape, u.dtype).at[(slice(None),) + self._nodes].set(u.T)
 
     def from_state(self, s):
-        return s[:, self.index[0], self.index[1]].T
+        return s[(slice(None),) + self._nodes].T
 
     def node_values(self, field):
-        """A per-node field ``(nx, ny)`` to ``(N,)``."""
-        return field[self.index[0], self.index[1]]
+        """A per-node field ``(nx, ny[, nz])`` to ``(N,)``."""
+        return field[self._nodes]
 
     def to_nodes(self, values):
-        """``(N,)`` node values to the ``(nx, ny)`` node grid (zero in empty cells)."""
+        """``(N,)`` node values to the node grid (zero in empty cells)."""
         values = jnp.asarray(values)
-        return jnp.zeros(self.state_shape[1:], values.dtype).at[self.index[0], self.index[1]].set(values)
+        return jnp.zeros(self.state_shape[1:], values.dtype).at[self._nodes].set(values)
 
     def component(self, s, c: int):
         return s[c]
 
     def extend(self, u):
-        """The state with its ghost rows: mirror images ``(u1, -u2)`` below ``x2 = 0``."""
+        """The state with its ghost rows: mirror images ``(u1, -u2[, u3])`` below ``x2 = 0``."""
         G = self.ghost_rows
         if not G:
             return u
-        sign = jnp.asarray([1.0, -1.0], u.dtype)[:, None, None]
-        return jnp.concatenate([jnp.flip(u[:, :, :G], axis=2) * sign, u], axis=2)
+        return jnp.concatenate([jnp.flip(u[:, :, :G], axis=2) * self._signs(u.dtype), u], axis=2)
 
     def extend_nodes(self, field):
-        """A node array ``(nx, ny_state)`` with its ghost rows: the mirror images of the first
+        """A node array ``(nx, ny_state[, nz])`` with its ghost rows: the mirror images of the first
         rows (a scalar field is even about the mirror line)."""
         G = self.ghost_rows
         if not G:
@@ -133,31 +156,31 @@ class StencilBonds(BondLayout):
         G = self.ghost_rows
         if not G:
             return f
-        sign = jnp.asarray([1.0, -1.0], f.dtype)[:, None, None]
-        return f[:, :, G:].at[:, :, :G].add(jnp.flip(f[:, :, :G], axis=2) * sign)
+        return f[:, :, G:].at[:, :, :G].add(jnp.flip(f[:, :, :G], axis=2) * self._signs(f.dtype))
 
     def rows(self, field):
-        """A bond-grid node field restricted to the state rows."""
-        return field[..., self.ghost_rows:]
+        """A bond-grid node field ``(..., nx, ny[, nz])`` restricted to the state rows."""
+        axis = field.ndim - self.dim + 1
+        return field[(slice(None),) * axis + (slice(self.ghost_rows, None),)]
 
     def padded_views(self, field):
-        """``at(dx, dy)``: a bond-grid field ``(..., nx, ny)`` (an extended state, or any stack
-        of node fields) at ``p + (dx, dy)`` for every ``p``, zero beyond the grid, all views
-        slices of one padded copy (``|dx|, |dy| <= reach``)."""
+        """``at(*d)``: a bond-grid field ``(..., nx, ny[, nz])`` (an extended state, or any
+        stack of node fields) at ``p + d`` for every ``p``, zero beyond the grid, all views
+        slices of one padded copy (``|d_a| <= reach``)."""
         R = self.reach
-        lead = field.shape[:-2]
-        fp = jnp.pad(field, ((0, 0),) * len(lead) + ((R, R), (R, R)))
-        nx, ny = field.shape[-2:]
+        lead = field.shape[:-self.dim]
+        fp = jnp.pad(field, ((0, 0),) * len(lead) + ((R, R),) * self.dim)
+        grid = field.shape[-self.dim:]
         zeros = (0,) * len(lead)
 
-        def at(dx: int, dy: int):
-            return jax.lax.slice(fp, zeros + (R + dx, R + dy), lead + (R + dx + nx, R + dy + ny))
+        def at(*d: int):
+            return jax.lax.slice(fp, zeros + tuple(R + x for x in d), lead + tuple(R + x + n for x, n in zip(d, grid)))
         return at
 
     def neighbour_views(self, ue):
-        """``ue(p + d_b)`` for every offset of a bond-grid field ``(..., nx, ny)``, zero beyond the grid."""
+        """``ue(p + d_b)`` for every offset of a bond-grid field, zero beyond the grid."""
         at = self.padded_views(ue)
-        return [at(dx, dy) for dx, dy in self.offsets]
+        return [at(*d) for d in self.offsets]
 
     @property
     def n_words(self) -> int:
@@ -165,7 +188,7 @@ class StencilBonds(BondLayout):
         return -(-len(self.offsets) // 32)
 
     def pack(self, mask) -> PackedMask:
-        """A bond-shaped boolean mask ``(B, nx, ny)`` as bits: ``(W, nx, ny)`` uint32, bit
+        """A bond-shaped boolean mask ``(B, *grid)`` as bits: ``(W, *grid)`` uint32, bit
         ``b % 32`` of word ``b // 32`` for offset ``b``.  The fused kernel keeps ``alive`` this
         way: 4 bytes per node for m = 4 instead of 22, read and written once per step."""
         words = []
@@ -177,41 +200,40 @@ class StencilBonds(BondLayout):
         return PackedMask(jnp.stack(words))
 
     def unpack(self, mask: PackedMask):
-        """Inverse of ``pack``: the ``(B, nx, ny)`` boolean mask."""
+        """Inverse of ``pack``: the ``(B, *grid)`` boolean mask."""
         words = mask.words
         return jnp.stack([((words[b // 32] >> (b % 32)) & 1).astype(bool) for b in range(len(self.offsets))])
 
     def bond_strain(self, u):
         ue = self.extend(u)
         views = self.neighbour_views(ue)
-        return jnp.stack([((v[0] - ue[0]) * ex + (v[1] - ue[1]) * ey) * ir
-                          for v, (ex, ey), ir in zip(views, self.offset_unit, self.offset_inv_r)])
+        return jnp.stack([project(v, ue, e) * ir for v, e, ir in zip(views, self.offset_unit, self.offset_inv_r)])
 
     def shift_back(self, t, b: int):
-        """``t(q - d_b)`` for a bond-grid field ``t`` (..., nx, ny): moves a bond value from
+        """``t(q - d_b)`` for a bond-grid field ``t`` (..., *grid): moves a bond value from
         the bond's first node to its second; zero where ``q - d_b`` is off the grid."""
-        dx, dy = self.offsets[b]
-        return self.padded_views(t)(-dx, -dy)
+        return self.padded_views(t)(*(-x for x in self.offsets[b]))
 
     def share_behind(self, b: int):
-        """The mirror share ``(1, ny)`` of offset ``b``'s bond ending at each node (starting at
-        ``p - d_b``)."""
+        """The mirror share ``(1, ny[, 1])`` of offset ``b``'s bond ending at each node
+        (starting at ``p - d_b``)."""
         dy = self.offsets[b][1]
-        return jnp.pad(self.share[b], ((0, 0), (dy, 0)))[:, :self.ny]
+        pad = ((0, 0), (dy, 0)) + ((0, 0),) * (self.dim - 2)
+        return jnp.pad(self.share[b], pad)[:, :self.ny]
 
     def node_sum(self, t):
         """Per state node: the sum of a bond-shaped field over the node's bonds (both ends)."""
         at = self.padded_views(t)
         out = jnp.sum(t, axis=0)
-        for b, (dx, dy) in enumerate(self.offsets):
-            out = out + at(-dx, -dy)[b]
+        for b, d in enumerate(self.offsets):
+            out = out + at(*(-x for x in d))[b]
         return self.rows(out)
 
     @property
     def bond_weight(self):
         """Bond-shaped weight of each stored bond for damage (its ``J Vbar`` weight, zero for
         empty slots; no mirror share, so a node near the mirror line counts its real bonds)."""
-        return jnp.asarray(self.offset_weight, self.dtype)[:, None, None] * self.valid
+        return self._per_offset(self.offset_weight) * self.valid
 
     def node_weight(self, mask):
         """Per state node: the ``bond_weight`` of its bonds (both ends) in the bond-shaped
@@ -219,39 +241,43 @@ class StencilBonds(BondLayout):
         mask = mask & self.valid
         at = self.padded_views(mask)
         out = jnp.zeros(mask.shape[1:], self.dtype)
-        for b, ((dx, dy), w) in enumerate(zip(self.offsets, self.offset_weight)):
-            out = out + w * (mask[b].astype(self.dtype) + at(-dx, -dy)[b].astype(self.dtype))
+        for b, (d, w) in enumerate(zip(self.offsets, self.offset_weight)):
+            out = out + w * (mask[b].astype(self.dtype) + at(*(-x for x in d))[b].astype(self.dtype))
         return self.rows(out)
 
     def node_any(self, mask):
         """Per state node: does any of its bonds lie in the bond-shaped ``mask``?"""
         at = self.padded_views(mask)
         out = jnp.any(mask, axis=0)
-        for b, (dx, dy) in enumerate(self.offsets):
-            out = out | at(-dx, -dy)[b]
+        for b, d in enumerate(self.offsets):
+            out = out | at(*(-x for x in d))[b]
         return self.rows(out)
 
     def bonds_between(self, grid, fixed):
         f = fixed[:, grid.ny - self.ny:]  # the bond grid's rows (ghost rows are real lower rows)
-        nx, ny = f.shape
         R = self.reach
-        fp = np.pad(f, ((R, R), (0, R)))  # half-stencil offsets have dy >= 0
-        return np.stack([~f & ~fp[R + dx:R + dx + nx, dy:dy + ny] for dx, dy in self.offsets])
+        pad = [(R, R)] * self.dim
+        pad[1] = (0, R)  # half-stencil offsets have dy >= 0
+        fp = np.pad(f, pad)
+        far = lambda d: fp[tuple(slice(x + p[0], x + p[0] + n) for x, p, n in zip(d, pad, f.shape))]
+        return np.stack([~f & ~far(d) for d in self.offsets])
 
     def bonds_crossing(self, grid, line_y: float):
-        """``(B, 1, ny)``: a horizontal line cuts the same bonds in every column."""
+        """``(B, 1, ny[, 1])``: a plane ``x2 = line_y`` cuts the same bonds in every column."""
         ys = grid.ys[grid.ny - self.ny:] - line_y
         rows = np.arange(self.ny)
-        return np.stack([((ys < 0) & (rows + dy < self.ny) & (np.roll(ys, -dy) > 0))[None, :]
-                         for _, dy in self.offsets])
+        column = (None, slice(None)) + (None,) * (self.dim - 2)
+        return np.stack([((ys < 0) & (rows + d[1] < self.ny) & (np.roll(ys, -d[1]) > 0))[column]
+                         for d in self.offsets])
 
     def gershgorin_bound(self, stiffness) -> float:
         """Every half-stencil bond touches an interior node twice (as ``p`` and as ``p + d``):
-        the row sum of component ``x`` is ``sum_b 2 * 2 k_b |e_x| (|e_x| + |e_y|)``."""
-        rows = np.zeros(2)
-        for (ex, ey), w, ir in zip(self.offset_unit, self.offset_weight, self.offset_inv_r):
+        the row sum of component ``a`` is ``sum_b 2 * 2 k_b |e_a| sum_c |e_c|``."""
+        rows = np.zeros(self.dim)
+        for e, w, ir in zip(self.offset_unit, self.offset_weight, self.offset_inv_r):
             k = stiffness(w, ir)
-            rows += 2 * 2 * k * np.array([abs(ex) * (abs(ex) + abs(ey)), abs(ey) * (abs(ex) + abs(ey))])
+            e = np.abs(np.asarray(e))
+            rows += 2 * 2 * k * e * e.sum()
         return float(rows.max()) / self.node_volume
 
 
@@ -262,7 +288,7 @@ def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Not
     With ``mirror``, the grid must be symmetric about the line ``x2 = line_y`` with an even
     number of rows; the layout then covers the upper half (see the module docstring)."""
     m = horizon / grid.h
-    offsets = stencil_offsets(m, half=True)
+    offsets = stencil_offsets(m, half=True, dim=grid.dim)
     valid = valid_bonds(grid, offsets, notches)
     act = grid.active
     G = 0
@@ -275,18 +301,20 @@ def stencil_bonds(grid: Grid, horizon: float, influence: str, notches: tuple[Not
         valid = valid[:, :, start:].copy()
         dys = offsets[:, 1]
         rows = np.arange(valid.shape[2])
-        valid &= ~((rows[None, :] < G) & (rows[None, :] + dys[:, None] < G))[:, None, :]
+        ghost_pairs = (rows[None, :] < G) & (rows[None, :] + dys[:, None] < G)
+        valid &= ~ghost_pairs[(slice(None), None, slice(None)) + (None,) * (grid.dim - 2)]
         act = act[:, start:]
     norm = np.linalg.norm(offsets, axis=1)
     r = norm * grid.h
-    I, J = np.nonzero(act[:, G:])
+    nodes = np.nonzero(act[:, G:])
+    share_shape = (len(offsets), 1, valid.shape[2]) + (1,) * (grid.dim - 2)
     bonds = StencilBonds(
-        valid=jnp.asarray(valid), share=jnp.ones((len(offsets), 1, valid.shape[2]), dtype),
-        index=jnp.asarray(np.stack([I, J]), jnp.int32),
-        offsets=tuple((int(dx), int(dy)) for dx, dy in offsets),
-        offset_weight=tuple(float(w) for w in 2.0 * bond_weight(r, horizon, grid.h, influence)),
+        valid=jnp.asarray(valid), share=jnp.ones(share_shape, dtype),
+        index=jnp.asarray(np.stack(nodes), jnp.int32),
+        offsets=tuple(tuple(int(x) for x in d) for d in offsets),
+        offset_weight=tuple(float(w) for w in 2.0 * bond_weight(offsets, horizon, grid.h, influence)),
         offset_sqrt_r=tuple(float(s) for s in np.sqrt(r)),
-        offset_unit=tuple((float(dx / n), float(dy / n)) for (dx, dy), n in zip(offsets, norm)),
+        offset_unit=tuple(tuple(float(x / n) for x in d) for d, n in zip(offsets, norm)),
         offset_inv_r=tuple(float(1.0 / x) for x in r), h=float(grid.h), dtype=jnp.dtype(dtype).name,
         ghost_rows=G)
     if mirror:  # bonds crossing the mirror line carry half their weight
