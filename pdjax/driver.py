@@ -96,7 +96,8 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         raise ValueError("checkpoints and resume are not available in multi-process runs yet")
     n_total, per_save, blocks = save_blocks(t_end, dt, save_every)
     n_snapshots = 2 + len(blocks) // snapshot_every
-    snap = snapshot_bytes(len(execution.positions), fields, scene.meta.get("precision", "float64"))
+    snap = snapshot_bytes(len(execution.positions), fields, scene.meta.get("precision", "float64"),
+                          np.shape(execution.positions)[1])
     # on disk: the snapshots, and their grid-shaped copies in the XDMF companion (the whole
     # body of a mirrored run)
     copies = 1 + ((2 if scene.meta.get("symmetric") else 1) if xdmf else 0)
@@ -150,7 +151,7 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
     def record(series, nodes, index, snapshot, flush=True):
         nonlocal warned
         row = {k: execution.value(series, k) for k in series_keys if k != "crack_length"}
-        padded = np.full((MAX_TIPS, 2), np.nan)
+        padded = np.full((MAX_TIPS, np.shape(execution.positions)[1]), np.nan)
         padded_ids = np.full(MAX_TIPS, -1, np.int64)
         if tracker is not None:
             tips, ids, row["crack_length"] = tracker(execution.node_field(nodes, "softening"))

@@ -34,6 +34,8 @@ differentiates the longest crack length in time.
 
 from __future__ import annotations
 
+import functools
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,8 +46,15 @@ from ..model.geometry import cell_index
 
 __all__ = ["CrackTips", "crack_tips", "crack_speed", "track_tips", "crack_paths"]
 
-_EIGHT = np.ones((3, 3), dtype=bool)
-_STEPS = ((1, 0, 1.0), (0, 1, 1.0), (1, 1, np.sqrt(2.0)), (1, -1, np.sqrt(2.0)))
+def _steps(dim: int) -> tuple:
+    """Half of the ``3^d - 1`` grid neighbours (one of each pair ``{s, -s}``) with their
+    lengths in cells: in 2-D ``(1, 0), (0, 1), (1, 1), (1, -1)``, in 3-D the 13 of 26."""
+    out = []
+    for s in itertools.product((-1, 0, 1), repeat=dim):
+        if any(s) and next(x for x in s if x) > 0:
+            out.append(s + (float(np.sqrt(sum(abs(x) for x in s))),))
+    out.sort(key=lambda t: (t[-1], [-x for x in t[:-1]]))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -68,17 +77,23 @@ class CrackTips:
         return len(self.lengths)
 
 
-def _empty() -> CrackTips:
+def _empty(dim: int = 2) -> CrackTips:
     none = np.zeros(0, dtype=np.int64)
-    return CrackTips(np.zeros((0, 2)), np.zeros(0), none, none.copy())
+    return CrackTips(np.zeros((0, dim)), np.zeros(0), none, none.copy())
+
+
+def _distance(a, b):
+    """``|a - b|`` over the last axis, as ``hypot`` of the components in turn."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    return functools.reduce(np.hypot, np.moveaxis(d, -1, 0))
 
 
 def _graph(ids: np.ndarray, h: float) -> sparse.csr_matrix:
-    """The 8-neighbour graph of the pixels with ``ids >= 0`` (edges stored once)."""
+    """The 8-neighbour (26 in 3-D) graph of the cells with ``ids >= 0`` (edges stored once)."""
     rows, cols, weights = [], [], []
-    for di, dj, w in _STEPS:
-        a = ids[: ids.shape[0] - di, max(-dj, 0): ids.shape[1] - max(dj, 0)]
-        b = ids[di:, max(dj, 0): ids.shape[1] - max(-dj, 0)]
+    for *step, w in _steps(ids.ndim):
+        a = ids[tuple(slice(max(-x, 0), n - max(x, 0)) for x, n in zip(step, ids.shape))]
+        b = ids[tuple(slice(max(x, 0), n - max(-x, 0)) for x, n in zip(step, ids.shape))]
         both = (a >= 0) & (b >= 0)
         rows.append(a[both]), cols.append(b[both]), weights.append(np.full(both.sum(), w * h))
     n = int(ids.max()) + 1
@@ -113,35 +128,37 @@ def crack_tips(index, positions, softening, h: float, horizon: float, seeds=(), 
         min_size = int(np.ceil((horizon / h) ** 2 - 1e-9))
     nodes = np.flatnonzero(np.asarray(softening, dtype=bool).reshape(-1))
     if nodes.size == 0:
-        return _empty()
+        return _empty(np.shape(index)[1])
     ij = np.asarray(index)[nodes]
     ij = ij - ij.min(axis=0)
     shape = tuple(ij.max(axis=0) + 1)
+    dim = ij.shape[1]
+    cells = lambda ij: tuple(ij.T)
     image = np.zeros(shape, dtype=bool)
-    image[ij[:, 0], ij[:, 1]] = True
-    labels, n_labels = ndimage.label(image, structure=_EIGHT)
-    lab = labels[ij[:, 0], ij[:, 1]]
+    image[cells(ij)] = True
+    labels, n_labels = ndimage.label(image, structure=np.ones((3,) * dim, bool))
+    lab = labels[cells(ij)]
     kept = np.bincount(lab, minlength=n_labels + 1) >= max(min_size, 1)
     kept[0] = False
     keep = kept[lab]
     if not keep.any():
-        return _empty()
+        return _empty(dim)
     comp = (np.cumsum(kept) - 1)[lab[keep]]          # components renumbered 0..C-1
     order = np.argsort(comp, kind="stable")          # compact ids: components contiguous
     nodes, ij, comp = nodes[keep][order], ij[keep][order], comp[order]
     n_comp = int(comp[-1]) + 1
     starts = np.searchsorted(comp, np.arange(n_comp + 1))
     ids = np.full(shape, -1, dtype=np.int64)
-    ids[ij[:, 0], ij[:, 1]] = np.arange(nodes.size)
+    ids[cells(ij)] = np.arange(nodes.size)
     graph = _graph(ids, h)
     pos = np.asarray(positions, dtype=float)[nodes]
 
     roots = [[] for _ in range(n_comp)]             # per component, roots >= radius apart
-    for seed in np.asarray(seeds, dtype=float).reshape(-1, 2):
-        d = np.hypot(pos[:, 0] - seed[0], pos[:, 1] - seed[1])
+    for seed in np.asarray(seeds, dtype=float).reshape(-1, dim):
+        d = _distance(pos, seed)
         for c in np.flatnonzero(np.minimum.reduceat(d, starts[:-1]) <= 2.0 * horizon):
             r = starts[c] + int(np.argmin(d[starts[c]:starts[c + 1]]))
-            if all(np.hypot(*(pos[r] - pos[q])) >= radius for q in roots[c]):
+            if all(_distance(pos[r], pos[q]) >= radius for q in roots[c]):
                 roots[c].append(r)
     free = np.array([c for c in range(n_comp) if not roots[c]], dtype=np.int64)
     if free.size:                                    # double sweep from each first node
@@ -152,9 +169,9 @@ def crack_tips(index, positions, softening, h: float, horizon: float, seeds=(), 
                                        return_predecessors=True, min_only=True)
 
     dimage = np.full(shape, -np.inf)
-    dimage[ij[:, 0], ij[:, 1]] = dist
+    dimage[cells(ij)] = dist
     simage = np.full(shape, -1, dtype=np.int64)
-    simage[ij[:, 0], ij[:, 1]] = source
+    simage[cells(ij)] = source
     size = 2 * int(round(radius / h)) + 1
     objects = ndimage.find_objects(labels)
     found = []
@@ -164,25 +181,28 @@ def crack_tips(index, positions, softening, h: float, horizon: float, seeds=(), 
         sub = np.where(inside, dimage[box], -np.inf)
         src = np.where(inside, simage[box], -1)
         peak = ndimage.maximum_filter(sub, size=size, mode="constant", cval=-np.inf)
-        p, q = np.nonzero((sub == peak) & (sub >= min_length))
+        peaks = np.nonzero((sub == peak) & (sub >= min_length))
         chosen = []
-        for a in np.argsort(-sub[p, q], kind="stable"):
-            k = ids[box][p[a], q[a]]
-            near = src[max(p[a] - 2, 0): p[a] + 3, max(q[a] - 2, 0): q[a] + 3]
-            if np.any((near >= 0) & (near != src[p[a], q[a]])):
+        for a in np.argsort(-sub[peaks], kind="stable"):
+            at = tuple(p[a] for p in peaks)
+            k = ids[box][at]
+            near = src[tuple(slice(max(x - 2, 0), x + 3) for x in at)]
+            if np.any((near >= 0) & (near != src[at])):
                 continue                             # where bands from two roots meet
-            if all(np.hypot(*(pos[k] - pos[j])) >= radius for j in chosen):
+            if all(_distance(pos[k], pos[j]) >= radius for j in chosen):
                 chosen.append(k)                     # merge: keep the farther tip
         found += chosen
     if not found:
-        return _empty()
+        return _empty(dim)
     found = np.asarray(found, dtype=np.int64)
     found = found[np.argsort(-dist[found], kind="stable")]
     return CrackTips(pos[found], dist[found], comp[found], nodes[found])
 
 
-def _xy(tips) -> np.ndarray:
-    return np.asarray(getattr(tips, "tips", tips), dtype=float).reshape(-1, 2)
+def _xy(tips, dim: int | None = None) -> np.ndarray:
+    """Tip positions ``(K, d)`` of a ``CrackTips`` or an array (``d`` its last axis)."""
+    tips = np.asarray(getattr(tips, "tips", tips), dtype=float)
+    return tips.reshape(-1, dim or (tips.shape[-1] if tips.ndim > 1 else 2))
 
 
 def track_tips(previous_tips, tips, max_jump: float, previous_ids=None, next_id: int | None = None
@@ -212,7 +232,7 @@ def track_tips(previous_tips, tips, max_jump: float, previous_ids=None, next_id:
         next_id = int(prev_ids.max()) + 1 if prev_ids.size else 0
     ids = np.full(len(cur), -1, dtype=np.int64)
     if len(prev) and len(cur):
-        d = np.hypot(cur[:, None, 0] - prev[None, :, 0], cur[:, None, 1] - prev[None, :, 1])
+        d = _distance(cur[:, None], prev[None, :])
         pairs = np.argwhere(d <= max_jump)
         used = np.zeros(len(prev), dtype=bool)
         for k, p in pairs[np.argsort(d[pairs[:, 0], pairs[:, 1]], kind="stable")]:
@@ -235,16 +255,18 @@ def crack_paths(frames, max_jump: float) -> dict[int, tuple[np.ndarray, np.ndarr
         never reused, a tip missing from one frame comes back under a new id.
     """
     paths: dict[int, tuple[list, list]] = {}
-    prev, prev_ids, next_id = np.zeros((0, 2)), np.zeros(0, dtype=np.int64), 0
+    prev, prev_ids, next_id = None, np.zeros(0, dtype=np.int64), 0
     for f, tips in enumerate(frames):
         cur = _xy(tips)
+        prev = np.zeros((0, cur.shape[1])) if prev is None else prev
         ids = track_tips(prev, cur, max_jump, prev_ids, next_id)
         next_id = max(next_id, int(ids.max()) + 1 if ids.size else 0)
         for i, p in zip(ids.tolist(), cur):
             paths.setdefault(i, ([], []))
             paths[i][0].append(f), paths[i][1].append(p)
         prev, prev_ids = cur, ids
-    return {i: (np.asarray(fs, dtype=np.int64), np.asarray(ps).reshape(-1, 2))
+    dim = 2 if prev is None else prev.shape[1]
+    return {i: (np.asarray(fs, dtype=np.int64), np.asarray(ps).reshape(-1, dim))
             for i, (fs, ps) in sorted(paths.items())}
 
 
@@ -287,16 +309,18 @@ class CrackTracker:
     def __init__(self, scene):
         meta = scene.meta
         self.h, self.horizon = meta["h"], meta["horizon"]
-        origin = np.asarray(meta.get("origin", (0.0, 0.0)))
         self.positions = np.asarray(scene.positions)
+        self.dim = self.positions.shape[1]
+        origin = np.asarray(meta.get("origin", (0.0,) * self.dim))
         self.index = cell_index(self.positions, self.h, origin)
         self.seeds = tuple(tuple(s) for s in meta.get("seeds", ()))
         if meta.get("symmetric"):  # a seed on the mirror line roots the upper half's crack
-            self.seeds = tuple((x, max(y, meta["mirror_y"] + 0.5 * self.h)) for x, y in self.seeds)
-        self.previous, self.ids, self.next_id = np.zeros((0, 2)), np.zeros(0, np.int64), 0
+            lowest = meta["mirror_y"] + 0.5 * self.h
+            self.seeds = tuple((s[0], max(s[1], lowest)) + tuple(s[2:]) for s in self.seeds)
+        self.previous, self.ids, self.next_id = np.zeros((0, self.dim)), np.zeros(0, np.int64), 0
 
     def resume(self, tips, ids) -> None:
-        """Continue the ids of saved frames ``tips (F, K, 2)``, ``ids (F, K)`` (NaN / -1 padded)."""
+        """Continue the ids of saved frames ``tips (F, K, d)``, ``ids (F, K)`` (NaN / -1 padded)."""
         ids = np.asarray(ids)
         if ids.size:
             keep = ids[-1] >= 0
@@ -304,12 +328,12 @@ class CrackTracker:
             self.next_id = int(ids.max()) + 1
 
     def __call__(self, softening):
-        """``(tips (K, 2), ids (K,), length of the longest crack)`` for a node mask, m."""
+        """``(tips (K, d), ids (K,), length of the longest crack)`` for a node mask, m."""
         found = None
         if softening.any():
             found = crack_tips(self.index, self.positions, softening, self.h, self.horizon, self.seeds)
         if found is None or not len(found):
-            self.previous, self.ids = np.zeros((0, 2)), np.zeros(0, np.int64)
+            self.previous, self.ids = np.zeros((0, self.dim)), np.zeros(0, np.int64)
             return self.previous, self.ids, 0.0
         ids = track_tips(self.previous, found.tips, 10 * self.horizon, self.ids, self.next_id)
         self.previous, self.ids = found.tips, ids

@@ -78,7 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io.hdf5 import FIELDS
+from ..io.hdf5 import FIELDS, field_tail
 
 #: Bytes per integrated node: ``NODE_FLOATS`` floats and ``NODE_BYTES`` bytes (module docstring).
 NODE_FLOATS, NODE_BYTES = 32.5, 119.0
@@ -117,10 +117,16 @@ class LongRunWarning(RuntimeWarning):
     """A run estimated to take longer than ``LONG_RUN_S`` at the benchmarked step rate."""
 
 
-def count_offsets(m: float, half: bool = True) -> int:
+def count_offsets(m: float, half: bool = True, dim: int = 2) -> int:
     """The number of integer offsets ``d != 0`` with ``|d| < m`` (strict), exactly as
-    ``model.geometry.stencil_offsets`` enumerates them, in ``O(m)`` operations; ``half``:
-    one of each pair ``{d, -d}`` (the unique bonds per node, about ``pi m^2 / 2``)."""
+    ``model.geometry.stencil_offsets`` enumerates them, in ``O(m)`` operations (``O(m^2)``
+    in 3-D); ``half``: one of each pair ``{d, -d}`` (the unique bonds per node, about
+    ``pi m^2 / 2``, ``2 pi m^3 / 3`` in 3-D)."""
+    if dim == 3:  # the 2-D count of each x3 = dz layer's disc of radius sqrt(m^2 - dz^2)
+        R = int(math.ceil(m))
+        full = sum(count_offsets(math.sqrt(max(m * m - dz * dz, 0.0)), False) + 1
+                   for dz in range(-R, R + 1) if dz * dz < m * m * (1 - 1e-12)) - 1
+        return full // 2 if half else full
     R = int(math.ceil(m))
     limit = m * m * (1 - 1e-12)
     dy2 = np.arange(-R, R + 1, dtype=np.int64) ** 2
@@ -186,10 +192,14 @@ def scene_estimate(spec) -> SceneEstimate:
     b = spec.body
     h = spec.horizon / spec.m
     nx, ny = _count(max(1.0, round(b.width / h))), _count(max(1.0, round(b.height / h)))
+    nz = _count(max(1.0, round(b.depth / h))) if spec.dim == 3 else 1
     s = 8 if spec.precision == "float64" else 4
-    offsets = count_offsets(spec.m, half=True) if spec.m <= 1e6 else _count(math.pi * spec.m * spec.m / 2)
+    if spec.dim == 3:
+        offsets = count_offsets(spec.m, True, 3) if spec.m <= 1e3 else _count(2 * math.pi * spec.m**3 / 3)
+    else:
+        offsets = count_offsets(spec.m, half=True) if spec.m <= 1e6 else _count(math.pi * spec.m * spec.m / 2)
     mirror = spec.symmetry.mirror_y is not None
-    cells = nx * ny
+    cells = nx * ny * nz
     per_node = NODE_FLOATS * s + NODE_BYTES
     if spec.layout == "padded":
         nodes = cells
@@ -200,8 +210,8 @@ def scene_estimate(spec) -> SceneEstimate:
     else:
         rows = ny // 2 if mirror else ny
         ghost = int(math.ceil(spec.m)) if mirror else 0
-        nodes = nx * rows
-        slots = offsets * nx * (rows + ghost)
+        nodes = nx * rows * nz
+        slots = offsets * nx * (rows + ghost) * nz
         per_slot = SLOT_FLOATS * s + SLOT_BYTES
         if spec.material.failure and spec.material.no_fail:
             per_slot += 1.0  # the breakable-bond mask
@@ -311,14 +321,15 @@ def check_scene(spec, allow_large: bool = False, memory=None, device=None) -> Sc
     return est
 
 
-def snapshot_bytes(nodes: int, fields, precision: str = "float64") -> int:
+def snapshot_bytes(nodes: int, fields, precision: str = "float64", dim: int = 2) -> int:
     """Bytes of one snapshot: ``fields`` (of ``u, v, damage, softening, failed``) x ``nodes``
     x their item sizes (floats of the run's precision, booleans of one byte)."""
     real = np.dtype(precision)
     per_node = 0
     for f in fields:  # the results file's layout: trailing shape and type of each field
-        tail, dtype = FIELDS[f]
-        per_node += int(np.prod(tail, dtype=int)) * (real.itemsize if dtype == np.float64 else np.dtype(dtype).itemsize)
+        dtype = FIELDS[f][1]
+        size = int(np.prod(field_tail(f, dim), dtype=int))
+        per_node += size * (real.itemsize if dtype == np.float64 else np.dtype(dtype).itemsize)
     return int(nodes) * per_node
 
 

@@ -8,7 +8,7 @@ Layout (also in the README)::
                          save_every, snapshot_every), status ("running", "complete" or the
                          error that stopped the run), wall_s (wall time, s, summed over
                          resumed parts)
-    /mesh/positions      (N, 2) float64, m
+    /mesh/positions      (N, d) float64, m (d = 2, or 3 for a 3-D body)
     /mesh/volumes        (N,)   float64, m^2
     /series/<name>       (F,)   one value per save: t (s), step, kinetic_energy,
                          strain_energy, fracture_energy, external_work, energy_residual
@@ -16,7 +16,7 @@ Layout (also in the README)::
                          crack's path length), crack_speed (m/s), the probes'
                          <probe>_u1 ... (m, m/s, N/m); for the SEN crack_tip and
                          centreline_tip (m; diagnostics.py)
-    /series/crack_tips   (F, 8, 2) m: the tips of the softening zone's components (NaN-padded)
+    /series/crack_tips   (F, 8, d) m: the tips of the softening zone's components (NaN-padded)
     /series/crack_tip_ids (F, 8) int: an id per tip that follows it from frame to frame (-1
                          padded); one id's tips over time are one crack's path
     /series/energy_release_rate ...  the SEN's running tip, added after the run from the u and
@@ -27,14 +27,15 @@ Layout (also in the README)::
                          convective_flux (F, 3, J/m^2), softened_energy (J/m), tip_speed
                          (m/s); settings as attributes of energy_release_rate
     /snapshots/t         (S,)   s
-    /snapshots/u, v      (S, N, 2) m, m/s, in the run's precision (float32 or float64)
+    /snapshots/u, v      (S, N, d) m, m/s, in the run's precision (float32 or float64)
     /snapshots/damage    (S, N) run's precision: fraction of each node's bond weight softened or broken
     /snapshots/softening (S, N) bool: the softening zone
     /snapshots/failed    (S, N) bool: nodes with a broken bond (the failure set F)
     /checkpoint/*        the stepper state after the last checkpointed frame (u, v, a,
                          alive, u_lo, step, work, power, frame), for ``simulate(..., resume=True)``;
                          with the fused kernel ``alive`` is packed, (W, nx, ny) uint32, bit
-                         b % 32 of word b // 32 for stencil offset b (``StencilBonds.pack``)
+                         b % 32 of word b // 32 for stencil offset b (``StencilBonds.pack``;
+                         (W, nx, ny, nz) in 3-D)
 
 Energies are per metre of thickness (plane strain).  The file is written in HDF5's
 single-writer/multiple-reader mode: another process may open it while the run writes,
@@ -70,9 +71,14 @@ SERIES = ("t", "step", "kinetic_energy", "strain_energy", "fracture_energy", "ex
           "energy_residual", "failed_bonds", "softened_nodes", "crack_length")
 #: Tips saved per frame in ``/series/crack_tips``.
 MAX_TIPS = 8
-#: Snapshot fields: trailing shape (after N) and dtype.
-FIELDS = {"u": ((2,), np.float64), "v": ((2,), np.float64), "damage": ((), np.float64),
-          "softening": ((), bool), "failed": ((), bool)}
+#: Snapshot fields: components per node (``"d"``: one per dimension; ``1``: a scalar) and dtype.
+FIELDS = {"u": ("d", np.float64), "v": ("d", np.float64), "damage": (1, np.float64),
+          "softening": (1, bool), "failed": (1, bool)}
+
+
+def field_tail(name: str, dim: int) -> tuple:
+    """The trailing shape (after ``N``) of a snapshot field: ``(d,)`` or ``()``."""
+    return (dim,) if FIELDS[name][0] == "d" else ()
 SNAPSHOTS = tuple(FIELDS)
 #: Series computed from the whole history when a run closes.
 END_SERIES = ("crack_speed",)
@@ -311,7 +317,7 @@ class ResultsWriter:
 
     def _open(self, attrs, positions, volumes, series, fields, state, resume_frames):
         path = self.path
-        self.n = len(positions)
+        self.n, self.dim = np.shape(positions)
         if resume_frames is not None:
             repair(path, self.lock)
             self.file = h5py.File(path, "a", libver=LIBVER)
@@ -348,13 +354,14 @@ class ResultsWriter:
                 self.series.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(256,),
                                            dtype=np.int64 if name in ("step", "failed_bonds", "softened_nodes")
                                            else np.float64)
-            self._create(self.series, "crack_tips", (MAX_TIPS, 2), np.float64, compress=False)
+            self._create(self.series, "crack_tips", (MAX_TIPS, self.dim), np.float64, compress=False)
             self._create(self.series, "crack_tip_ids", (MAX_TIPS,), np.int64, compress=False)
             self.snaps.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(256,), dtype=np.float64)
             real = np.dtype(attrs.get("precision", "float64"))  # float fields: the run's precision
             for name in fields:
-                tail, dtype = FIELDS[name]
-                self._create(self.snaps, name, (self.n,) + tail, real if dtype == np.float64 else dtype)
+                dtype = FIELDS[name][1]
+                self._create(self.snaps, name, (self.n,) + field_tail(name, self.dim),
+                             real if dtype == np.float64 else dtype)
             if state is not None:
                 group = self.file.create_group("checkpoint")
                 for name in CHECKPOINT:
@@ -377,13 +384,13 @@ class ResultsWriter:
 
     def append(self, row: dict, snapshot: dict | None = None, tips=None, tip_ids=None, flush: bool = True) -> None:
         """One frame: ``row`` of series values, an optional ``snapshot`` of node fields, the
-        crack ``tips`` ``(MAX_TIPS, 2)`` (NaN-padded) and their ids (-1-padded).  ``flush``
+        crack ``tips`` ``(MAX_TIPS, d)`` (NaN-padded) and their ids (-1-padded).  ``flush``
         makes it visible to readers (and safe from a kill) now; the driver flushes once per
         batch of series frames."""
         for name in self.series:
             if name not in ("crack_tips", "crack_tip_ids"):
                 self._append(self.series[name], row[name])
-        self._append(self.series["crack_tips"], np.full((MAX_TIPS, 2), np.nan) if tips is None else tips)
+        self._append(self.series["crack_tips"], np.full((MAX_TIPS, self.dim), np.nan) if tips is None else tips)
         self._append(self.series["crack_tip_ids"], np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids)
         if snapshot is not None:
             self._append(self.snaps["t"], row["t"])

@@ -37,22 +37,101 @@ class Notch:
 
     def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Whether the segment ``p -> q`` passes through the open rectangle (Liang-Barsky)."""
-        p = np.asarray(p, float)
-        d = np.asarray(q, float) - p
-        t0 = np.zeros(np.broadcast_shapes(p.shape[:-1], d.shape[:-1]))
-        t1 = np.ones_like(t0)
-        tiny = 1e-12
-        for axis, (lo, hi) in enumerate(((self.x0, self.x1), (self.y0, self.y1))):
-            pa, da = p[..., axis], d[..., axis]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ta = (lo - pa) / da
-                tb = (hi - pa) / da
-            moving = np.abs(da) > tiny
-            enter = np.where(moving, np.minimum(ta, tb), np.where((pa > lo) & (pa < hi), -np.inf, np.inf))
-            leave = np.where(moving, np.maximum(ta, tb), np.where((pa > lo) & (pa < hi), np.inf, -np.inf))
-            t0 = np.maximum(t0, enter)
-            t1 = np.minimum(t1, leave)
+        t0, t1 = slab_clip(p, q, ((self.x0, self.x1), (self.y0, self.y1)))
         return t1 - t0 > 1e-9
+
+
+def slab_clip(p, q, bounds):
+    """Liang-Barsky: the parameters ``t0 <= t <= t1`` of the part of the segment ``p + t (q -
+    p)``, ``0 <= t <= 1``, inside the open box ``bounds = ((lo, hi), ...)`` of the first axes
+    (empty where ``t1 <= t0``)."""
+    p = np.asarray(p, float)
+    d = np.asarray(q, float) - p
+    t0 = np.zeros(np.broadcast_shapes(p.shape[:-1], d.shape[:-1]))
+    t1 = np.ones_like(t0)
+    tiny = 1e-12
+    for axis, (lo, hi) in enumerate(bounds):
+        if lo is None:
+            continue
+        pa, da = p[..., axis], d[..., axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo - pa) / da
+            tb = (hi - pa) / da
+        moving = np.abs(da) > tiny
+        enter = np.where(moving, np.minimum(ta, tb), np.where((pa > lo) & (pa < hi), -np.inf, np.inf))
+        leave = np.where(moving, np.maximum(ta, tb), np.where((pa > lo) & (pa < hi), np.inf, -np.inf))
+        t0 = np.maximum(t0, enter)
+        t1 = np.minimum(t1, leave)
+    return t0, t1
+
+
+@dataclass(frozen=True)
+class Box:
+    """An open box ``lo < x < hi`` (per axis, m) cut out of a 3-D body."""
+
+    lo: tuple
+    hi: tuple
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        return np.logical_and.reduce([(p[..., a] > lo) & (p[..., a] < hi)
+                                      for a, (lo, hi) in enumerate(zip(self.lo, self.hi))])
+
+    def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        t0, t1 = slab_clip(p, q, tuple(zip(self.lo, self.hi)))
+        return t1 - t0 > 1e-9
+
+
+@dataclass(frozen=True)
+class Ball:
+    """An open ball of ``center`` (3 coordinates) and radius ``r`` (m) cut out of a 3-D body."""
+
+    center: tuple
+    r: float
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        return np.sum((p - np.asarray(self.center)) ** 2, axis=-1) < self.r**2
+
+    def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return segment_near(p, q, self.center, self.r)
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """An open circular cylinder of radius ``r`` (m) about the line through ``center`` along
+    ``axis`` (0, 1 or 2), limited to ``span = (lo, hi)`` along the axis (None: unbounded)."""
+
+    center: tuple
+    r: float
+    axis: int
+    span: tuple | None = None
+
+    def _across(self, p):
+        return np.delete(np.asarray(p, float), self.axis, axis=-1)
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        c = np.delete(np.asarray(self.center, float), self.axis)
+        inside = np.sum((self._across(p) - c) ** 2, axis=-1) < self.r**2
+        if self.span is not None:
+            a = p[..., self.axis]
+            inside &= (a > self.span[0]) & (a < self.span[1])
+        return inside
+
+    def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The part of the segment within the span, projected across the axis, passes
+        through the open disc."""
+        p, q = np.asarray(p, float), np.asarray(q, float)
+        if self.span is not None:
+            bounds = [(None, None)] * 3
+            bounds[self.axis] = self.span
+            t0, t1 = slab_clip(p, q, bounds)
+            inside = t1 - t0 > 1e-9
+            t0, t1 = np.where(inside, t0, 0.0), np.where(inside, t1, 0.0)  # outside the span: unused
+            d = q - p
+            p, q = p + t0[..., None] * d, p + t1[..., None] * d
+        else:
+            inside = True
+        c = np.delete(np.asarray(self.center, float), self.axis)
+        return inside & segment_near(self._across(p), self._across(q), c, self.r)
 
 
 @dataclass(frozen=True)
@@ -259,13 +338,19 @@ class Disc:
 
     def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Whether the segment ``p -> q`` passes through the open disc."""
-        p = np.asarray(p, float)
-        d = np.asarray(q, float) - p
-        c = np.array([self.cx, self.cy])
-        dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)
-        t = np.clip(np.sum((c - p) * d, axis=-1) / dd, 0.0, 1.0)
-        near = p + t[..., None] * d - c
-        return np.sum(near * near, axis=-1) < self.r**2 * (1 - 1e-9)
+        return segment_near(p, q, (self.cx, self.cy), self.r)
+
+
+def segment_near(p, q, center, r: float) -> np.ndarray:
+    """Whether the segment ``p -> q`` passes within ``r`` of ``center`` (through the open
+    disc or ball; grazing within a relative 1e-9 is not passing)."""
+    p = np.asarray(p, float)
+    d = np.asarray(q, float) - p
+    c = np.asarray(center, float)
+    dd = np.maximum(np.sum(d * d, axis=-1), 1e-300)
+    t = np.clip(np.sum((c - p) * d, axis=-1) / dd, 0.0, 1.0)
+    near = p + t[..., None] * d - c
+    return np.sum(near * near, axis=-1) < r**2 * (1 - 1e-9)
 
 
 def _cross(o, a, b):
@@ -328,3 +413,51 @@ class Segment:
 
     def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         return segments_cross(p, q, (self.xa, self.ya), (self.xb, self.yb))
+
+
+@dataclass(frozen=True)
+class PlanarCrack:
+    """A 3-D pre-crack: the planar polygon ``vertices`` (``(K, 3)``, m).  No node is removed;
+    bonds whose segment crosses it are dropped.  Touching is not crossing: a bond with an end
+    on the plane (within a relative 1e-9 of its length), or crossing it on the polygon's
+    boundary, is kept, as for the 2-D ``Segment``."""
+
+    vertices: tuple
+
+    @property
+    def frame(self):
+        """``(origin, normal, e1, e2)``: the plane (Newell's normal) and two in-plane axes."""
+        v = np.asarray(self.vertices, float)
+        n = np.zeros(3)
+        for a, b in zip(v, np.roll(v, -1, axis=0)):
+            n += np.cross(a, b)
+        n /= np.linalg.norm(n)
+        e1 = v[1] - v[0]
+        e1 /= np.linalg.norm(e1)
+        return v[0], n, e1, np.cross(n, e1)
+
+    def flatness(self) -> float:
+        """The largest distance of a vertex from the polygon's plane, m (0 for a planar one)."""
+        o, n, _, _ = self.frame
+        return float(np.max(np.abs((np.asarray(self.vertices, float) - o) @ n)))
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(p)[:-1], bool)
+
+    def cuts(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        p, q = np.asarray(p, float), np.asarray(q, float)
+        o, n, e1, e2 = self.frame
+        sp, sq = (p - o) @ n, (q - o) @ n
+        tol = 1e-9 * np.linalg.norm(q - p, axis=-1)
+        across = ((sp > tol) & (sq < -tol)) | ((sp < -tol) & (sq > tol))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(across, sp / (sp - sq), 0.0)
+        x = p + t[..., None] * (q - p) - o
+        flat = np.stack([x @ e1, x @ e2], axis=-1)
+        v = np.asarray(self.vertices, float) - o
+        polygon = Polygon(tuple(map(tuple, np.stack([v @ e1, v @ e2], axis=-1))))
+        inside = polygon.contains(flat)
+        corners = np.asarray(polygon.vertices)
+        for a, b in zip(corners, np.roll(corners, -1, axis=0)):  # on the boundary: touching
+            inside &= ~segment_near(a, b, flat, 1e-9 * np.linalg.norm(b - a))
+        return across & inside

@@ -10,6 +10,7 @@ built; the first asymmetry found is named in the error.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import jax.numpy as jnp
 import numpy as np
@@ -22,12 +23,16 @@ from ..dynamics.resources import check_scene
 from ..dynamics.time_functions import time_function
 from ..model.bonds import grid_bond_table, padded_bonds
 from ..model.kernels import FusedKernel, GradKernel
-from ..model.geometry import Disc, Notch, Polygon, Segment, Slit, rectangle_grid
+from ..model.geometry import (Ball, Box, Cylinder, Disc, Notch, PlanarCrack, Polygon, Segment, Slit, box_grid,
+                              rectangle_grid)
 from ..model.material import Material, paper_constants
 from ..model.precision import require_x64
 from ..model.stencil import stencil_bonds
 from .scene import Scene
-from .spec import Region, SceneSpec
+from .spec import FACES, Region, SceneSpec
+
+
+AXIS = {"x": 0, "y": 1, "z": 2}
 
 
 def region_geometry(region: Region):
@@ -36,10 +41,18 @@ def region_geometry(region: Region):
         return Notch(region.x[0], region.x[1], region.y[0], region.y[1])
     if region.shape == "disc":
         return Disc(region.center[0], region.center[1], region.radius)
+    if region.shape == "box":
+        return Box((region.x[0], region.y[0], region.z[0]), (region.x[1], region.y[1], region.z[1]))
+    if region.shape == "sphere":
+        return Ball(tuple(region.center), region.radius)
+    if region.shape == "cylinder":
+        return Cylinder(tuple(region.center), region.radius, AXIS[region.axis], getattr(region, region.axis))
     return Polygon(tuple(tuple(v) for v in region.vertices))
 
 
 def precrack_geometry(crack):
+    if crack.vertices is not None:
+        return PlanarCrack(tuple(tuple(v) for v in crack.vertices))
     (xa, ya), (xb, yb) = crack.start, crack.end
     if ya == yb:
         return Slit(min(xa, xb), max(xa, xb), ya)
@@ -47,9 +60,11 @@ def precrack_geometry(crack):
 
 
 def region_mask(region: Region, points: np.ndarray, spec: SceneSpec) -> np.ndarray:
-    """Node mask of a region over ``points`` (closed sets; an edge layer is the nodes within
-    ``depth``, default one horizon, of that edge)."""
+    """Node mask of a region over ``points`` (closed sets; an edge or face layer is the nodes
+    within ``depth``, default one horizon, of that edge or face)."""
     x, y = points[..., 0], points[..., 1]
+    if region.dim == 3:
+        return _region_mask_3d(region, points, spec)
     if region.shape == "rectangle":
         return (x >= region.x[0]) & (x <= region.x[1]) & (y >= region.y[0]) & (y <= region.y[1])
     if region.shape == "disc":
@@ -68,7 +83,58 @@ def region_mask(region: Region, points: np.ndarray, spec: SceneSpec) -> np.ndarr
     return side
 
 
+def _within(points, region: Region, axes=("x", "y", "z")):
+    """The closed spans ``x``, ``y``, ``z`` of ``region`` that are given."""
+    keep = np.ones(points.shape[:-1], bool)
+    for a in axes:
+        span = getattr(region, a)
+        if span is not None:
+            c = points[..., AXIS[a]]
+            keep &= (c >= span[0]) & (c <= span[1])
+    return keep
+
+
+def _region_mask_3d(region: Region, points: np.ndarray, spec: SceneSpec) -> np.ndarray:
+    if region.shape == "box":
+        return _within(points, region)
+    if region.shape == "sphere":
+        return np.sum((points - np.asarray(region.center)) ** 2, axis=-1) <= region.radius**2
+    if region.shape == "cylinder":
+        a = AXIS[region.axis]
+        across = np.delete(points, a, axis=-1) - np.delete(np.asarray(region.center, float), a)
+        return (np.sum(across**2, axis=-1) <= region.radius**2) & _within(points, region, (region.axis,))
+    b = spec.body
+    depth = region.depth or spec.horizon
+    axis, high = divmod(FACES.index(region.face), 2)
+    c = points[..., axis]
+    lo = b.origin[axis]
+    side = c > lo + b.size[axis] - depth if high else c < lo + depth
+    return side & _within(points, region)
+
+
 def _bounds(region: Region):
+    """The region's bounding box ``(lo, hi)`` per axis, or None (an edge or face layer)."""
+    if region.shape == "box":
+        return tuple(zip(*(getattr(region, a) for a in ("x", "y", "z"))))
+    if region.shape == "sphere":
+        c = np.asarray(region.center, float)
+        return tuple(c - region.radius), tuple(c + region.radius)
+    if region.shape == "cylinder":
+        c = np.asarray(region.center, float)
+        lo, hi = c - region.radius, c + region.radius
+        a = AXIS[region.axis]
+        lo[a], hi[a] = -np.inf, np.inf
+        span = getattr(region, region.axis)
+        if span is not None:
+            lo[a], hi[a] = span
+        return tuple(lo), tuple(hi)
+    if region.dim == 3:
+        return None
+    box = _bounds_2d(region)
+    return None if box is None else ((box[0], box[2]), (box[1], box[3]))
+
+
+def _bounds_2d(region: Region):
     if region.shape == "rectangle":
         return region.x[0], region.x[1], region.y[0], region.y[1]
     if region.shape == "disc":
@@ -82,14 +148,26 @@ def _bounds(region: Region):
 
 def _check_inside(spec: SceneSpec) -> None:
     b = spec.body
-    x0, y0 = b.origin
-    x1, y1 = x0 + b.width, y0 + b.height
-    tol = 1e-9 * max(b.width, b.height)
+    lo = np.asarray(b.origin, float)
+    hi = lo + np.asarray(b.size)
+    x0, y0 = lo[:2]
+    x1, y1 = hi[:2]
+    tol = 1e-9 * max(b.size)
+    extent = " x ".join(f"[{a:g}, {z:g}]" for a, z in zip(lo, hi))
 
     def inside(p):
-        return x0 - tol <= p[0] <= x1 + tol and y0 - tol <= p[1] <= y1 + tol
+        return bool(np.all(lo - tol <= np.asarray(p)) and np.all(np.asarray(p) <= hi + tol))
 
     for i, crack in enumerate(b.precracks):
+        if crack.vertices is not None:
+            for j, p in enumerate(crack.vertices):
+                if not inside(p):
+                    raise ValueError(f"body.precracks.{i}.vertices.{j}: {list(p)} lies outside the body {extent} m")
+            plane = PlanarCrack(tuple(tuple(v) for v in crack.vertices))
+            if plane.flatness() > 1e-9 * max(b.size):
+                raise ValueError(f"body.precracks.{i}.vertices: the polygon is not planar (a vertex lies "
+                                 f"{plane.flatness():.3g} m off the plane of the others)")
+            continue
         for end in ("start", "end"):
             p = getattr(crack, end)
             if not inside(p):
@@ -101,11 +179,10 @@ def _check_inside(spec: SceneSpec) -> None:
     regions += [(f"probes.{i}.region", p.region) for i, p in enumerate(spec.probes) if p.region is not None]
     for key, region in regions:
         box = _bounds(region)
-        if box is not None and (box[1] < x0 - tol or box[0] > x1 + tol or box[3] < y0 - tol or box[2] > y1 + tol):
-            raise ValueError(f"{key}: the {region.shape} lies outside the body [{x0:g}, {x1:g}] x "
-                             f"[{y0:g}, {y1:g}] m")
-        if region.shape == "edge":
-            _check_edge(key, region, spec, (x0, x1), (y0, y1), tol)
+        if box is not None and (np.any(np.asarray(box[1]) < lo - tol) or np.any(np.asarray(box[0]) > hi + tol)):
+            raise ValueError(f"{key}: the {region.shape} lies outside the body {extent} m")
+        if region.shape in ("edge", "face"):
+            _check_edge(key, region, spec, lo, hi, tol)
     line = spec.crack_line
     if line is not None and not y0 - tol <= line.y <= y1 + tol:
         raise ValueError(f"crack_line.y: {line.y:g} m lies outside the body's x2 range [{y0:g}, {y1:g}] m")
@@ -116,17 +193,21 @@ def _check_inside(spec: SceneSpec) -> None:
             raise ValueError(f"probes.{i}.at: {list(probe.at)} lies outside the body")
 
 
-def _check_edge(key: str, region: Region, spec: SceneSpec, xs, ys, tol: float) -> None:
-    """An edge layer's ``x`` / ``y`` span must meet the body and its depth fit inside it."""
-    for axis, span, (lo, hi) in (("x", region.x, xs), ("y", region.y, ys)):
-        if span is not None and (span[1] < lo - tol or span[0] > hi + tol):
-            raise ValueError(f"{key}.{axis}: {list(span)} lies outside the body's x{'12'[axis == 'y']} range "
-                             f"[{lo:g}, {hi:g}] m")
-    across = spec.body.height if region.edge in ("top", "bottom") else spec.body.width
+def _check_edge(key: str, region: Region, spec: SceneSpec, lo, hi, tol: float) -> None:
+    """An edge or face layer's ``x`` / ``y`` / ``z`` span must meet the body and its depth fit
+    inside it."""
+    for a, axis in enumerate(("x", "y", "z")[:len(lo)]):
+        span = getattr(region, axis)
+        if span is not None and (span[1] < lo[a] - tol or span[0] > hi[a] + tol):
+            raise ValueError(f"{key}.{axis}: {list(span)} lies outside the body's x{a + 1} range "
+                             f"[{lo[a]:g}, {hi[a]:g}] m")
+    side = region.edge or region.face
+    across = spec.body.size[FACES.index(side) // 2 if region.face else int(side in ("top", "bottom"))]
     depth = region.depth or spec.horizon
+    word = "face" if region.face else "edge"
     if depth > across * (1 + 1e-9):
         raise ValueError(f"{key}.depth: {depth:g} m is deeper than the body ({across:g} m from the "
-                         f"{region.edge} edge to the opposite one)")
+                         f"{side} {word} to the opposite one)")
 
 
 def _nearby_m(spec: SceneSpec, even_rows: bool, tries: int = 2000) -> list:
@@ -157,15 +238,15 @@ def _m_hint(spec: SceneSpec, even_rows: bool) -> str:
 
 
 def _load_fields(spec: SceneSpec, points: np.ndarray, active: np.ndarray):
-    """Per load: ``(magnitude, unit profile (nx, ny, 2), node mask (nx, ny))`` on the full grid."""
+    """Per load: ``(magnitude, unit profile (*grid, d), node mask (*grid))`` on the full grid."""
     out = []
     for i, load in enumerate(spec.loads):
         mask = region_mask(load.region, points, spec) & active
         if not mask.any():
             raise ValueError(f"loads.{i}.region: selects no node of the body")
         value = np.asarray(load.value, float)
-        mag = float(np.hypot(*value))
-        direction = value / mag if mag > 0 else np.zeros(2)
+        mag = float(functools.reduce(np.hypot, value))
+        direction = value / mag if mag > 0 else np.zeros(len(value))
         scale = 1.0 / (load.region.depth or spec.horizon) if load.kind == "traction" else 1.0
         profile = mask[..., None] * direction * scale
         out.append((mag, profile, mask))
@@ -190,8 +271,9 @@ def _check_mirror(spec: SceneSpec, grid, cuts, fields) -> None:
         raise ValueError("symmetry.mirror_y: the holes are not symmetric about the mirror line")
     offsets, valid = grid_bond_table(grid, spec.horizon, spec.material.influence, cuts)
     index = {tuple(d): k for k, d in enumerate(offsets)}
-    for k, (dx, dy) in enumerate(offsets):
-        if not np.array_equal(valid[k], valid[index[(dx, -dy)]][:, ::-1]):
+    for k, d in enumerate(offsets):
+        image = (d[0], -d[1]) + tuple(d[2:])
+        if not np.array_equal(valid[k], valid[index[image]][:, ::-1]):
             raise ValueError("symmetry.mirror_y: the pre-cracks or holes are not symmetric about the "
                              "mirror line (a bond and its mirror image differ)")
     groups, members = {}, {}
@@ -202,7 +284,7 @@ def _check_mirror(spec: SceneSpec, grid, cuts, fields) -> None:
         members.setdefault(key, []).append(f"loads.{i}" + (f" {load.name!r}" if load.name else ""))
     for key, (total, masks) in groups.items():
         kind = key[0]
-        mirrored = total[:, ::-1] * np.array([1.0, -1.0])
+        mirrored = total[:, ::-1] * np.array([1.0, -1.0, 1.0][:grid.dim])
         scale = max(np.abs(total).max(), 1e-300)
         if not np.allclose(total, mirrored, rtol=0, atol=1e-12 * scale) or \
                 (kind in ("velocity", "displacement") and not np.array_equal(masks, masks[:, ::-1])):
@@ -225,7 +307,10 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
     holes = tuple(region_geometry(r) for r in b.holes)
     cuts = holes + tuple(precrack_geometry(c) for c in b.precracks)
     try:
-        grid = rectangle_grid(b.width, b.height, h, b.origin[0], b.origin[1], notches=holes)
+        if spec.dim == 3:
+            grid = box_grid(b.size, h, b.origin, holes)
+        else:
+            grid = rectangle_grid(b.width, b.height, h, b.origin[0], b.origin[1], notches=holes)
     except ValueError as err:
         mirror = spec.symmetry.mirror_y is not None
         raise ValueError(f"m: {err} (h = horizon / m = {spec.horizon:g} / {spec.m:g})"
@@ -233,8 +318,7 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
     pts = grid.points
     if not grid.active.any():
         whole = [i for i, g in enumerate(holes) if np.all(g.contains(pts))]
-        box = (f"the body [{b.origin[0]:g}, {b.origin[0] + b.width:g}] x [{b.origin[1]:g}, "
-               f"{b.origin[1] + b.height:g}] m")
+        box = "the body " + " x ".join(f"[{o:g}, {o + s:g}]" for o, s in zip(b.origin, b.size)) + " m"
         if whole:
             raise ValueError(f"body.holes.{whole[0]}: the {b.holes[whole[0]].shape} covers {box}: "
                              "the holes remove every node")
@@ -254,7 +338,8 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
     else:
         if mat.preset == "calibrated":
             from ..calibration.fit import calibrated_constants
-            c0, beta0 = calibrated_constants(mat.E, mat.Gc, spec.horizon, spec.m, mat.influence)
+            extra = {"dim": 3} if spec.dim == 3 else {}
+            c0, beta0 = calibrated_constants(mat.E, mat.Gc, spec.horizon, spec.m, mat.influence, **extra)
         else:
             c0, beta0 = paper_constants(mat.E, mat.Gc, mat.influence)
         c = c0 if mat.c is None else mat.c
@@ -278,7 +363,7 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
         if load.kind in ("traction", "body_force"):
             forces.append(BodyForce(jnp.asarray(mag, dtype), tf, state(profile).astype(dtype), name))
         else:
-            comp = np.zeros(2, bool)
+            comp = np.zeros(spec.dim, bool)
             comp[[c - 1 for c in load.components]] = True
             prescribed.append(Prescribed(jnp.asarray(mag, dtype), tf, state(profile).astype(dtype),
                                          state(mask[..., None] & comp), load.kind, name))
@@ -312,20 +397,34 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
                   kernel=FusedKernel() if spec.layout == "stencil" else GradKernel(),
                   failure=bool(mat.failure), k=float(mat.k), breakable=breakable, initial_velocity=v0,
                   probes=tuple(probes))
-    seeds = [tuple(p) for c in b.precracks for p in (c.start, c.end) if _interior(p, b)]
+    seeds = [tuple(p) for c in b.precracks for p in _crack_ends(c, spec.horizon) if _interior(p, b)]
     meta = {"scene": spec.name, "horizon": float(spec.horizon), "m": float(spec.m), "h": float(h),
             "E": float(mat.E), "Gc": float(mat.Gc), "influence": mat.influence, "preset": mat.preset,
             "compression": mat.compression,
             "layout": spec.layout, "precision": spec.precision, "width": float(b.width),
             "height": float(b.height), "origin": tuple(float(x) for x in b.origin),
-            "grid_shape": (grid.nx, grid.ny), "n_nodes": len(positions), "symmetric": mirror,
+            "grid_shape": tuple(grid.shape), "n_nodes": len(positions), "symmetric": mirror,
             "mirror_y": float(spec.symmetry.mirror_y) if mirror else float("nan"),
             "n_bonds": bonds.n_bonds, "pdjax_version": __version__, "seeds": seeds,
             "fields": tuple(spec.run.fields), "spec": json.dumps(dataclasses.asdict(spec))}
+    if spec.dim == 3:
+        meta.update(dim=3, depth=float(b.depth))
     return Scene(model, positions, meta)
 
 
+def _crack_ends(crack, spacing: float):
+    """Where a pre-crack's crack can run from: the ends of a 2-D segment; points every
+    ``spacing`` along the edges of a 3-D polygon (its front)."""
+    if crack.vertices is None:
+        return (crack.start, crack.end)
+    v = np.asarray(crack.vertices, float)
+    out = []
+    for a, z in zip(v, np.roll(v, -1, axis=0)):
+        n = max(int(np.ceil(np.linalg.norm(z - a) / spacing)), 1)
+        out += [tuple(a + (z - a) * (k + 0.5) / n) for k in range(n)]
+    return out
+
+
 def _interior(p, body) -> bool:
-    x0, y0 = body.origin
-    tol = 1e-9 * max(body.width, body.height)
-    return x0 + tol < p[0] < x0 + body.width - tol and y0 + tol < p[1] < y0 + body.height - tol
+    tol = 1e-9 * max(body.size)
+    return all(o + tol < x < o + s - tol for x, o, s in zip(p, body.origin, body.size))

@@ -1,4 +1,4 @@
-"""The scene model: a 2-D problem as data (the schema of a TOML deck, ``deck.py``).
+"""The scene model: a 2-D or 3-D problem as data (the schema of a TOML deck, ``deck.py``).
 
 A ``SceneSpec`` says what to simulate; ``builder.build`` turns it into a ``Scene``.  Every
 length is in m, time in s, stress and modulus in Pa, density in kg/m^3, toughness in J/m^2.
@@ -22,7 +22,13 @@ from ..model.material import COMPRESSION, INFLUENCES
 from ..model.precision import PRECISIONS, default_precision
 
 SHAPES = ("rectangle", "disc", "polygon", "edge")
+#: Region shapes of a 3-D deck (``dim = 3``): the 2-D ones are refused there, and these in 2-D.
+SHAPES_3D = ("box", "sphere", "cylinder", "face")
 EDGES = ("top", "bottom", "left", "right")
+#: The faces of a 3-D box: x1 = min / max (left, right), x2 (bottom, top), x3 (back, front).
+FACES = ("left", "right", "bottom", "top", "back", "front")
+AXES = ("x", "y", "z")
+DIMS = (2, 3)
 LOAD_KINDS = ("traction", "body_force", "velocity", "displacement", "initial_velocity")
 PRESETS = ("calibrated", "paper")
 LAYOUTS = ("stencil", "padded")
@@ -47,39 +53,64 @@ def finite_pair(name: str, value) -> None:
         raise ValueError(f"{name}: expected two finite numbers [x, y] in m, got {list(value)!r}")
 
 
+def finite_point(name: str, value, dims=DIMS) -> None:
+    """A point of the plane or of space: two or three finite numbers (``dims``)."""
+    if len(value) not in dims or not all(math.isfinite(v) for v in value):
+        want = " or ".join(("two [x, y]", "three [x, y, z]")[d - 2] for d in dims)
+        raise ValueError(f"{name}: expected {want} finite numbers in m, got {list(value)!r}")
+
+
 @dataclass(frozen=True)
 class Region:
-    """A set of points of the plane.
+    """A set of points of the plane (2-D decks) or of space (3-D decks).
 
-    ``shape = "rectangle"`` (``x = [x0, x1]``, ``y = [y0, y1]``), ``"disc"`` (``center``,
+    2-D: ``shape = "rectangle"`` (``x = [x0, x1]``, ``y = [y0, y1]``), ``"disc"`` (``center``,
     ``radius``), ``"polygon"`` (``vertices``), or ``"edge"`` (``edge`` of the body and the
     ``depth`` of the layer along it, default one horizon; ``x`` or ``y`` may limit its span).
+    3-D: ``"box"`` (``x``, ``y``, ``z``), ``"sphere"`` (``center``, ``radius``),
+    ``"cylinder"`` (``center``, ``radius``, ``axis`` of ``"x"``, ``"y"``, ``"z"``; the span
+    along the axis, ``x``, ``y`` or ``z``, is the whole body unless given), or ``"face"``
+    (``face`` of the box, ``depth``, and optional spans ``x``, ``y``, ``z``).
     """
 
     shape: str
     x: Optional[tuple[float, float]] = None
     y: Optional[tuple[float, float]] = None
-    center: Optional[tuple[float, float]] = None
+    z: Optional[tuple[float, float]] = None
+    center: Optional[tuple[float, ...]] = None
     radius: Optional[float] = None
     vertices: Optional[tuple[tuple[float, float], ...]] = None
     edge: Optional[str] = None
+    face: Optional[str] = None
+    axis: Optional[str] = None
     depth: Optional[float] = None
 
+    @property
+    def dim(self) -> int:
+        return 3 if self.shape in SHAPES_3D else 2
+
     def __post_init__(self):
-        choice("shape", self.shape, SHAPES)
+        choice("shape", self.shape, SHAPES + SHAPES_3D)
         need = {"rectangle": ("x", "y"), "disc": ("center", "radius"), "polygon": ("vertices",),
-                "edge": ("edge",)}[self.shape]
+                "edge": ("edge",), "box": ("x", "y", "z"), "sphere": ("center", "radius"),
+                "cylinder": ("center", "radius", "axis"), "face": ("face",)}[self.shape]
         for key in need:
             if getattr(self, key) is None:
                 raise ValueError(f"{key}: a {self.shape} region needs it")
-        for key in ("x", "y"):
+        foreign = ("z", "face", "axis") if self.dim == 2 else ("vertices", "edge")
+        for key in foreign:
+            if getattr(self, key) is not None:
+                raise ValueError(f"{key}: a {self.shape} region ({self.dim}-D) has no {key}; the "
+                                 f"{'3' if self.dim == 2 else '2'}-D shapes "
+                                 f"{list(SHAPES_3D if self.dim == 2 else SHAPES)} use it")
+        for key in ("x", "y", "z"):
             span = getattr(self, key)
             if span is not None:
                 finite_pair(key, span)
                 if not span[0] < span[1]:
                     raise ValueError(f"{key}: expected [low, high] with low < high, got {list(span)!r}")
         if self.center is not None:
-            finite_pair("center", self.center)
+            finite_point("center", self.center, (self.dim,))
         if self.radius is not None:
             positive("radius", self.radius, "m")
         if self.vertices is not None:
@@ -89,18 +120,41 @@ class Region:
                 finite_pair("vertices", v)
         if self.edge is not None:
             choice("edge", self.edge, EDGES)
+        if self.face is not None:
+            choice("face", self.face, FACES)
+        if self.axis is not None:
+            choice("axis", self.axis, AXES)
         if self.depth is not None:
             positive("depth", self.depth, "m")
 
 
 @dataclass(frozen=True)
 class PreCrack:
-    """A line segment from ``start`` to ``end`` (m) across which bonds are removed."""
+    """Where bonds are removed: in 2-D the line segment from ``start`` to ``end`` (m); in 3-D
+    a planar polygon, ``vertices`` (three or more points ``[x, y, z]``, m; a rectangle is
+    four).  Bonds that cross it are removed; a bond that only touches it is kept."""
 
-    start: tuple[float, float]
-    end: tuple[float, float]
+    start: Optional[tuple[float, float]] = None
+    end: Optional[tuple[float, float]] = None
+    vertices: Optional[tuple[tuple[float, float, float], ...]] = None
+
+    @property
+    def dim(self) -> int:
+        return 3 if self.vertices is not None else 2
 
     def __post_init__(self):
+        if self.vertices is not None:
+            for key in ("start", "end"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: a 3-D pre-crack is a planar polygon (vertices), not a segment")
+            if len(self.vertices) < 3:
+                raise ValueError(f"vertices: a planar pre-crack needs at least 3, got {len(self.vertices)}")
+            for v in self.vertices:
+                finite_point("vertices", v, (3,))
+            return
+        for key in ("start", "end"):
+            if getattr(self, key) is None:
+                raise ValueError(f"{key}: a pre-crack needs start and end (2-D) or vertices (3-D)")
         finite_pair("start", self.start)
         finite_pair("end", self.end)
         if tuple(self.start) == tuple(self.end):
@@ -109,22 +163,43 @@ class PreCrack:
 
 @dataclass(frozen=True)
 class Body:
-    """A uniform grid over the rectangle ``origin + [0, width] x [0, height]`` with ``holes``
-    (nodes removed, bonds through them dropped) and ``precracks`` (bonds across removed)."""
+    """A uniform grid over the rectangle ``origin + [0, width] x [0, height]`` (2-D) or the box
+    ``origin + [0, width] x [0, height] x [0, depth]`` (3-D: ``depth`` and a 3-D ``origin``),
+    with ``holes`` (nodes removed, bonds through them dropped) and ``precracks`` (bonds across
+    removed)."""
 
     width: float
     height: float
-    origin: tuple[float, float] = (0.0, 0.0)
+    origin: Optional[tuple[float, ...]] = None
     holes: tuple[Region, ...] = ()
     precracks: tuple[PreCrack, ...] = ()
+    depth: Optional[float] = None
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.depth is None else 3
+
+    @property
+    def size(self) -> tuple:
+        """``(width, height[, depth])``, m."""
+        return (self.width, self.height) + (() if self.depth is None else (self.depth,))
 
     def __post_init__(self):
         positive("width", self.width, "m")
         positive("height", self.height, "m")
-        finite_pair("origin", self.origin)
+        if self.depth is not None:
+            positive("depth", self.depth, "m")
+        if self.origin is None:  # the origin, of the body's dimension
+            object.__setattr__(self, "origin", (0.0,) * self.dim)
+        else:
+            finite_point("origin", self.origin)
+            if len(self.origin) != self.dim:
+                raise ValueError(f"origin: a {self.dim}-D body ({'with' if self.dim == 3 else 'without'} "
+                                 f"depth) has a {self.dim}-D origin, got {list(self.origin)!r}")
         for i, hole in enumerate(self.holes):
-            if hole.shape == "edge":
-                raise ValueError(f"holes.{i}.shape: a hole is a rectangle, disc or polygon")
+            if hole.shape in ("edge", "face"):
+                raise ValueError(f"holes.{i}.shape: a hole is a rectangle, disc or polygon "
+                                 "(a box, sphere or cylinder in 3-D)")
 
 
 @dataclass(frozen=True)
@@ -177,26 +252,34 @@ class Load:
     ``value / depth`` in the layer of that depth, default one horizon), ``"body_force"``
     (N/m^3), ``"velocity"`` (m/s, prescribed: an impactor), ``"displacement"`` (m,
     prescribed: ``[0, 0]`` clamps), ``"initial_velocity"`` (m/s at ``t = 0``; no time
-    function).  ``value`` is the vector ``[x, y]``; prescribed kinds constrain only the
-    components listed in ``components`` (default both).  ``time`` is a time function
-    (``dynamics/time_functions.py``), default constant."""
+    function).  ``value`` is the vector ``[x, y]`` (``[x, y, z]`` in 3-D); prescribed kinds
+    constrain only the components listed in ``components`` (default all).  ``time`` is a time
+    function (``dynamics/time_functions.py``), default constant."""
 
     kind: str
     region: Region
-    value: tuple[float, float]
+    value: tuple[float, ...]
     name: str = ""
     time: Union[str, dict] = "constant"
-    components: tuple[int, ...] = (1, 2)
+    components: Optional[tuple[int, ...]] = None
 
     def __post_init__(self):
         choice("kind", self.kind, LOAD_KINDS)
-        finite_pair("value", self.value)
-        if self.kind == "traction" and self.region.shape != "edge":
-            raise ValueError("region.shape: a traction acts on an edge region (shape = \"edge\")")
+        finite_point("value", self.value)
+        if self.components is None:  # every component of the load's dimension
+            object.__setattr__(self, "components", tuple(range(1, len(self.value) + 1)))
+        if len(self.value) != self.region.dim:
+            raise ValueError(f"value: a load on a {self.region.dim}-D region ({self.region.shape}) has "
+                             f"{self.region.dim} components, got {list(self.value)!r}")
+        if self.kind == "traction" and self.region.shape not in ("edge", "face"):
+            raise ValueError("region.shape: a traction acts on an edge region (shape = \"edge\"; "
+                             "\"face\" in 3-D)")
         if self.kind == "initial_velocity" and self.time != "constant":
             raise ValueError("time: an initial velocity has no time function")
-        if not self.components or any(c not in (1, 2) for c in self.components):
-            raise ValueError(f"components: expected a list of 1 and/or 2, got {list(self.components)!r}")
+        axes = tuple(range(1, len(self.value) + 1))
+        if self.components is not None and (not self.components or any(c not in axes for c in self.components)):
+            raise ValueError(f"components: expected a list of {' and/or '.join(map(str, axes))}, "
+                             f"got {list(self.components)!r}")
         try:
             time_function(self.time, jnp.float32)  # validation only: no float64 needed
         except ValueError as err:
@@ -205,8 +288,9 @@ class Load:
 
 @dataclass(frozen=True)
 class Symmetry:
-    """``mirror_y``: integrate the upper half, mirrored across the line ``x2 = mirror_y`` (m)
-    (``u1`` even, ``u2`` odd); refused where the body or a load breaks the symmetry."""
+    """``mirror_y``: integrate the upper half, mirrored across the line (plane in 3-D)
+    ``x2 = mirror_y`` (m) (``u1``, ``u3`` even, ``u2`` odd); refused where the body or a load
+    breaks the symmetry."""
 
     mirror_y: Optional[float] = None
 
@@ -222,7 +306,7 @@ class Probe:
 
     name: str
     kind: str = "point"
-    at: Optional[tuple[float, float]] = None
+    at: Optional[tuple[float, ...]] = None
     region: Optional[Region] = None
 
     def __post_init__(self):
@@ -232,7 +316,7 @@ class Probe:
         if self.kind == "point":
             if self.at is None:
                 raise ValueError("at: a point probe needs it")
-            finite_pair("at", self.at)
+            finite_point("at", self.at)
         elif self.region is None:
             raise ValueError("region: a force probe needs it")
 
@@ -287,8 +371,9 @@ class Run:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """A whole scene: the horizon ``eps`` (m), ``m = eps / h``, body, material, loads,
-    symmetry, run settings, probes, and the bond ``layout`` and ``precision``.
+    """A whole scene: the dimension ``dim`` (2, plane strain, or 3), the horizon ``eps`` (m),
+    ``m = eps / h``, body, material, loads, symmetry, run settings, probes, and the bond
+    ``layout`` and ``precision``.
 
     ``precision`` is ``"float64"`` or ``"float32"``; left out, it follows JAX's mode when the
     spec is made (``default_precision``): ``"float64"`` while ``jax_enable_x64`` is on, else
@@ -306,12 +391,15 @@ class SceneSpec:
     crack_line: Optional[CrackLine] = None
     layout: str = "stencil"
     precision: str = field(default_factory=default_precision)
+    dim: int = 2
 
     def __post_init__(self):
+        choice("dim", self.dim, DIMS)
+        self._check_dimension()
         positive("horizon", self.horizon, "m")
-        if self.horizon > min(self.body.width, self.body.height) / 4:
+        if self.horizon > min(self.body.size) / 4:
             raise ValueError(f"horizon: {self.horizon!r} m is implausibly large for a "
-                             f"{self.body.width:g} x {self.body.height:g} m body; lengths are in m "
+                             f"{' x '.join(f'{x:g}' for x in self.body.size)} m body; lengths are in m "
                              "(2.5 mm is 2.5e-3)")
         positive("m", self.m, "(horizon / grid spacing)")
         if self.m < 2:
@@ -328,3 +416,29 @@ class SceneSpec:
     def h(self) -> float:
         """Grid spacing ``eps / m``, m."""
         return self.horizon / self.m
+
+    def _check_dimension(self) -> None:
+        """Every key of the deck of the deck's dimension: one message naming the first that is not."""
+        d, b = self.dim, self.body
+        if b.dim != d:
+            raise ValueError("body.depth: " + ("a 3-D body (dim = 3) needs its depth (m)" if d == 3 else
+                                               "a 2-D body (dim = 2) has no depth; set dim = 3 for a 3-D box"))
+        regions = [(f"body.holes.{i}", r) for i, r in enumerate(b.holes)]
+        regions += [(f"material.no_fail.{i}", r) for i, r in enumerate(self.material.no_fail)]
+        regions += [(f"loads.{i}.region", load.region) for i, load in enumerate(self.loads)]
+        regions += [(f"probes.{i}.region", p.region) for i, p in enumerate(self.probes) if p.region is not None]
+        for key, region in regions:
+            if region.dim != d:
+                raise ValueError(f"{key}.shape: {region.shape!r} is a {region.dim}-D region but the deck is "
+                                 f"{d}-D (dim = {d}); use one of {list(SHAPES_3D if d == 3 else SHAPES)}")
+        for i, crack in enumerate(b.precracks):
+            if crack.dim != d:
+                raise ValueError(f"body.precracks.{i}." + ("vertices: a 3-D pre-crack is a planar polygon"
+                                                          if d == 3 else "vertices: a 2-D pre-crack is a segment "
+                                                          "(start, end)"))
+        if d == 3 and self.material.preset == "paper" and (self.material.c is None or self.material.beta is None):
+            raise ValueError("material.preset: the paper's closed-form constants are 2-D; a 3-D deck uses "
+                             "preset = \"calibrated\" (fitted on the 3-D lattice) or gives c and beta")
+        for i, probe in enumerate(self.probes):
+            if probe.at is not None and len(probe.at) != d:
+                raise ValueError(f"probes.{i}.at: expected {d} coordinates in a {d}-D deck, got {list(probe.at)!r}")
