@@ -287,7 +287,10 @@ def _calibrate_parser(sub):
     p = sub.add_parser("calibrate", help="fit c and beta to E and Gc on the lattice (virtual tests)",
                        description="Fit (c, beta) so that the discrete model's virtual tests give E and "
                                    "Gc; print the fit and the measured E, nu, Gc of the fitted and of "
-                                   "the paper's constants (c = 392.7, beta = 1.3201e7).")
+                                   "the paper's constants (c = 392.7, beta = 1.3201e7).  With --dim 3 the "
+                                   "fit is on the 3-D cubic lattice (Gc per unit area of crack, nu = 1/4) "
+                                   "and the second row is the 3-D closed form (the paper has no 3-D "
+                                   "constants).")
     p.add_argument("--E", type=float, default=3.24e9, help="Young modulus target, Pa (default 3.24e9)")
     p.add_argument("--Gc", type=float, default=500.0, help="fracture toughness target, J/m^2 (default 500)")
     p.add_argument("--horizon", type=float, default=2.5e-3, help="horizon eps in m (default 2.5e-3)")
@@ -295,22 +298,29 @@ def _calibrate_parser(sub):
     p.add_argument("--influence", default="normalized", choices=["normalized", "paper"])
     p.add_argument("--k", type=float, default=None,
                    help="failure factor: bonds break at k S_c (default: full separation)")
+    p.add_argument("--dim", type=int, default=2, choices=[2, 3],
+                   help="dimension of the lattice: 2 (plane strain, default) or 3")
 
 
 def run_calibrate(args) -> int:
     from pdjax.calibration.fit import calibrate
     from pdjax.scenes.sen import PAPER_CONSTANTS
     from pdjax.calibration.virtual_tests import measure
+    from pdjax.model.material import continuum_constants
 
-    fit = calibrate(args.E, args.Gc, args.horizon, args.m, args.influence, args.k)
-    print(f"lattice eps = {args.horizon:g} m, m = {args.m:g}, influence {args.influence}, "
+    dim = args.dim
+    fit = calibrate(args.E, args.Gc, args.horizon, args.m, args.influence, args.k, dim=dim)
+    print(f"{'3-D lattice' if dim == 3 else 'lattice'} eps = {args.horizon:g} m, m = {args.m:g}, "
+          f"influence {args.influence}, "
           f"k = {args.k if args.k is not None else 'none (full separation)'}; targets E = {args.E:.6g} Pa, "
           f"Gc = {args.Gc:.6g} J/m^2")
     print(f"fit: {fit.iterations} L-BFGS iterations, residuals E {fit.residuals['E']:.1e}, "
           f"Gc {fit.residuals['Gc']:.1e}")
     print(f"{'':12s}{'c':>12s}{'beta':>14s}{'E (Pa)':>14s}{'nu':>8s}{'Gc (J/m^2)':>12s}")
-    for name, (c, beta) in (("calibrated", (fit.c, fit.beta)), ("paper", PAPER_CONSTANTS)):
-        mod = measure(c, beta, args.horizon, args.m, args.influence, args.k)
+    other = ("continuum", continuum_constants(args.E, args.Gc, args.influence, dim)) if dim == 3 \
+        else ("paper", PAPER_CONSTANTS)
+    for name, (c, beta) in (("calibrated", (fit.c, fit.beta)), other):
+        mod = measure(c, beta, args.horizon, args.m, args.influence, args.k, dim)
         print(f"{name:12s}{c:12.6g}{beta:14.6g}{mod['E']:14.6g}{mod['nu']:8.4f}{mod['Gc']:12.6g}")
     return 0 if fit.converged else 1
 

@@ -21,6 +21,12 @@ targets.  ``calibrated_constants`` (the "calibrated" preset of the SEN scene) sc
 per ``(m, influence, k)``, read from a table of common lattices (``_TABLE``, keyed on the
 exact ``m``) or computed; ``tests/test_calibration.py`` checks both facts and that the table
 agrees with a fresh fit.
+
+Three dimensions (``dim=3``): the same fit on the 3-D cubic lattice, whose virtual tests are
+the isotropic (Voigt) part of its cubic stiffness (``nu = 1/4``) and the energy per unit area
+to separate it across the plane ``x2 = 0``; the start is the 3-D closed form
+(``continuum_constants(..., dim=3)``: ``c = 2 Gc / (3 M_3)``, ``beta = 5 lambda / (2 c M_3)``).
+There is no table in 3-D: ``calibrated_constants(..., dim=3)`` computes the fit.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ class Calibration:
         converged: whether both residuals are below ``rtol``.
         start: the closed-form start ``(c0, beta0)``.
         moduli: the virtual-test moduli at the fit (``virtual_tests.effective_moduli``).
-        targets: ``E``, ``Gc``, ``horizon``, ``m``, ``influence``, ``failure_k``.
+        targets: ``E``, ``Gc``, ``horizon``, ``m``, ``influence``, ``failure_k``, ``dim``.
     """
 
     c: float
@@ -119,12 +125,14 @@ def _fit(theta, log_targets, arrays, rtol, k, max_iter):
 
 @in_float64
 def calibrate(E: float, Gc: float, horizon: float, m: float, influence: str = "normalized",
-              failure_k: float | None = None, *, rtol: float = 1e-10, max_iter: int = 50) -> Calibration:
+              failure_k: float | None = None, *, rtol: float = 1e-10, max_iter: int = 50,
+              dim: int = 2) -> Calibration:
     """Fit ``(c, beta)`` so that the lattice's virtual tests give ``E`` and ``Gc``.
 
     Args:
-        E: target Young modulus, Pa (plane strain, ``nu = 1/4``).
-        Gc: target fracture toughness, J/m^2.
+        E: target Young modulus, Pa (``nu = 1/4``; plane strain in 2-D).
+        Gc: target fracture toughness, J/m^2 (energy per unit length of crack in 2-D, per
+            unit area of crack surface in 3-D).
         horizon: ``eps``, m.
         m: ``eps / h``.
         influence: ``"normalized"`` or ``"paper"``.
@@ -132,6 +140,7 @@ def calibrate(E: float, Gc: float, horizon: float, m: float, influence: str = "n
             failure factor ``k`` (bonds break at ``k S_c``, ``g = c (1 - exp(-k^2/2))``).
         rtol: stop when ``|E_lattice/E - 1|`` and ``|Gc_lattice/Gc - 1|`` are below it.
         max_iter: most L-BFGS iterations.
+        dim: 2 (the default, the plane lattice) or 3 (the cubic lattice).
 
     Returns:
         A ``Calibration``.
@@ -140,8 +149,10 @@ def calibrate(E: float, Gc: float, horizon: float, m: float, influence: str = "n
         if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive finite number, got {v!r}")
     k = None if failure_k is None else float(failure_k)
-    arrays = stencil_arrays(float(horizon), float(m), influence)
-    c0, beta0 = continuum_constants(E, Gc, influence)
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    arrays = stencil_arrays(float(horizon), float(m), influence, dim)
+    c0, beta0 = continuum_constants(E, Gc, influence, dim)
     theta0 = jnp.log(jnp.array([c0, beta0], jnp.float64))
     log_targets = jnp.log(jnp.array([E, Gc], jnp.float64))
     theta, it, hist, res = _fit(theta0, log_targets, arrays, rtol, k, int(max_iter))
@@ -152,7 +163,7 @@ def calibrate(E: float, Gc: float, horizon: float, m: float, influence: str = "n
                        loss_history=tuple(float(x) for x in np.asarray(hist)[: it + 1]),
                        converged=bool(np.max(np.abs(res)) < rtol), start=(c0, beta0), moduli=moduli,
                        targets={"E": E, "Gc": Gc, "horizon": horizon, "m": m, "influence": influence,
-                                "failure_k": failure_k})
+                                "failure_k": failure_k, "dim": dim})
 
 
 #: ``(c / Gc, beta Gc / E)`` of ``_computed_unit_fit(m, influence, None)`` for common
@@ -174,7 +185,7 @@ _TABLE = {
 }
 
 
-def _computed_unit_fit(m: float, influence: str, k: float | None) -> tuple[float, float]:
+def _computed_unit_fit(m: float, influence: str, k: float | None, dim: int = 2) -> tuple[float, float]:
     """``(c / Gc, beta Gc / E)`` of the lattice fit (one ``calibrate`` at the reference targets).
 
     Not cached: the first fit of a stencil size costs a compile (8 to 11 s at ``m = 4`` and 6,
@@ -182,30 +193,33 @@ def _computed_unit_fit(m: float, influence: str, k: float | None) -> tuple[float
     too little to be worth a cache that every caller would share.
     """
     E, Gc = _REFERENCE
-    fit = calibrate(E, Gc, _REFERENCE_HORIZON, m, influence, k)
+    fit = calibrate(E, Gc, _REFERENCE_HORIZON, m, influence, k, dim=dim)
     if not fit.converged:
-        raise RuntimeError(f"calibration did not converge for m = {m}, {influence}: {fit.residuals}")
+        raise RuntimeError(f"calibration did not converge for m = {m}, {influence}, dim = {dim}: {fit.residuals}")
     return fit.c / Gc, fit.beta * Gc / E
 
 
-def _unit_fit(m: float, influence: str, k) -> tuple[float, float]:
+def _unit_fit(m: float, influence: str, k, dim: int = 2) -> tuple[float, float]:
     m, k = float(m), None if k is None else float(k)
-    if k is None and (m, influence) in _TABLE:
+    if dim == 2 and k is None and (m, influence) in _TABLE:
         return _TABLE[(m, influence)]
-    return _computed_unit_fit(m, influence, k)
+    return _computed_unit_fit(m, influence, k, dim)
 
 
 def calibrated_constants(E: float, Gc: float, horizon: float, m: float, influence: str = "normalized",
-                         failure_k: float | None = None) -> tuple[float, float]:
+                         failure_k: float | None = None, dim: int = 2) -> tuple[float, float]:
     """``(c, beta)`` that give ``E`` and ``Gc`` on the lattice of ``m = eps / h``.
 
     The lattice fit of ``calibrate`` (to ``rtol = 1e-10``) for ``(m, influence, failure_k)``,
     from ``_TABLE`` or computed, scaled: ``c = (c/Gc)_fit Gc``, ``beta = (beta Gc/E)_fit E / Gc``.
     ``horizon`` is accepted for the signature but does not enter (the fit is free of ``h``
     at fixed ``m``).  ``failure_k = 10`` changes ``Gc`` by ``exp(-50)``, below float64
-    round-off, so the default (full separation) also serves the failing model.
+    round-off, so the default (full separation) also serves the failing model.  ``dim=3``:
+    the 3-D lattice's fit, always computed (no table).
     """
     if influence not in ("normalized", "paper"):
         raise ValueError(f"unknown influence {influence!r}")
-    cu, bu = _unit_fit(float(m), influence, None if failure_k is None else float(failure_k))
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    cu, bu = _unit_fit(float(m), influence, None if failure_k is None else float(failure_k), dim)
     return cu * Gc, bu * E / Gc

@@ -47,6 +47,26 @@ Both tests are free of the grid spacing ``h`` at fixed ``m = eps / h``: ``w_d`` 
 So ``E_lattice = f_E(m) c beta`` and ``Gc_lattice = f_G(m, k) c`` (``lattice_factors``),
 and the calibrated ``(c, beta)`` depends on ``m``, the influence function and ``k`` only,
 not on the horizon.  ``wave.py`` measures the same moduli through the time stepper.
+
+Three dimensions (``dim=3``; docs/calibration.md, "Three dimensions").  The same sums on the
+stencil of the cubic lattice (``w_d = J/(eps^4 omega_3) h^6 Vbar``, ``Vbar`` the exact
+cube-ball overlap).  Elastic: ``w(eps_) = sum_d w_d / h^3 g(...)`` for a symmetric 3x3
+``eps_``; the Hessian in ``v = (e11, e22, e33, e23, e13, e12)`` gives the cubic stiffness
+``C11 = d2w/de11^2``, ``C12 = d2w/de11 de22``, ``C44 = d2w/de12^2 / 4``, whose isotropic
+(Voigt, orientation-averaged) part is::
+
+    mu     = (C11 - C12 + 3 C44) / 5,
+    lambda = (C11 + 4 C12 - 2 C44) / 5,
+
+with the same ``E`` and ``nu`` formulas (3-D, no plane strain); ``C12 = C44`` gives
+``nu = 1/4``.  Fracture: the energy per unit area to separate the lattice across the plane
+``x2 = 0`` between node planes, a column of cross-section ``h^2``::
+
+    Gc = sum_{d: dy > 0} (dy / h^2) * 2 w_d * g_final.
+
+Continuum limits: ``mu = lambda = 2 c beta M_3 / 5``, ``Gc = 3 c M_3 / 2``
+(``material.continuum_moduli(..., dim=3)``).  Both sums are again free of ``h`` at fixed
+``m`` (``w_d`` is proportional to ``h^2``).
 """
 
 from __future__ import annotations
@@ -60,42 +80,53 @@ import numpy as np
 
 from ..model.bonds import bond_weight
 from ..model.geometry import stencil_offsets
-from ..model.material import POISSON, Material, influence_moment
+from ..model.material import POISSON, Material, continuum_moduli, influence_moment
 
 
-def lattice_stencil(horizon: float, m: float, influence: str = "normalized") -> dict:
+def lattice_stencil(horizon: float, m: float, influence: str = "normalized", dim: int = 2) -> dict:
     """The full stencil of an interior node, per offset (numpy).
 
-    Not cached: it takes 0.2 ms at ``m = 4`` and 0.6 ms at ``m = 8`` (measured roughly on a
-    loaded 2-core VM), less than moving its arrays to JAX (``stencil_arrays``, about 1 ms).
+    Not cached: it takes 0.2 ms at ``m = 4`` and 0.6 ms at ``m = 8`` in 2-D (measured roughly
+    on a loaded 2-core VM), less than moving its arrays to JAX (``stencil_arrays``, about
+    1 ms); in 3-D the exact partial volumes cost about 0.1 s at ``m = 4``.
 
     Returns:
-        dict with ``offsets`` (K, 2) int; ``r`` (K,) m; ``sqrt_r``; ``unit`` (K, 2);
-        ``weight``, the ordered-pair weight ``w_d = J(r/eps)/(eps^3 pi) h^4 Vbar(r)`` of
-        ``bonds.bond_weight``; ``density_weight = w_d / h^2`` (the elastic test);
-        ``crossing_weight = 2 w_d dy / h`` for ``dy > 0``, else 0 (the fracture test);
+        dict with ``offsets`` (K, d) int; ``r`` (K,) m; ``sqrt_r``; ``unit`` (K, d);
+        ``weight``, the ordered-pair weight ``w_d = J(r/eps)/(eps^(d+1) omega_d) h^(2d)
+        Vbar(r)`` of ``bonds.bond_weight``; ``density_weight = w_d / h^d`` (the elastic
+        test); ``crossing_weight = 2 w_d dy / h^(d-1)`` for ``dy > 0``, else 0 (the fracture
+        test: a column of the lattice is ``h`` wide in 2-D, ``h^2`` in cross-section in 3-D);
         and ``h = horizon / m``.
     """
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
     h = horizon / m
-    d = stencil_offsets(m, half=False)
+    d = stencil_offsets(m, half=False, dim=dim)
     n = np.linalg.norm(d, axis=1)
     r = n * h
     w = np.asarray(bond_weight(d, horizon, h, influence), float)
     out = {"offsets": d, "r": r, "sqrt_r": np.sqrt(r), "unit": d / n[:, None], "weight": w,
-           "density_weight": w / h**2, "crossing_weight": np.where(d[:, 1] > 0, 2.0 * w * d[:, 1] / h, 0.0),
+           "density_weight": w / h**dim,
+           "crossing_weight": np.where(d[:, 1] > 0, 2.0 * w * d[:, 1] / h**(dim - 1), 0.0),
            "h": h}
     return out
 
 
-def stencil_arrays(horizon: float, m: float, influence: str = "normalized") -> dict:
+def stencil_arrays(horizon: float, m: float, influence: str = "normalized", dim: int = 2) -> dict:
     """The arrays of ``lattice_stencil`` that the tests read, as jax arrays (a pytree that
-    can be passed to a jitted function, so one compile serves every horizon of a stencil)."""
-    st = lattice_stencil(float(horizon), float(m), influence)
+    can be passed to a jitted function, so one compile serves every horizon of a stencil;
+    the dimension is the shape of ``unit``)."""
+    st = lattice_stencil(float(horizon), float(m), influence, dim)
     return {k: jnp.asarray(st[k]) for k in ("sqrt_r", "unit", "density_weight", "crossing_weight")}
 
 
-def _arrays(material: Material, m: float) -> dict:
-    return stencil_arrays(float(material.horizon), float(m), material.influence)
+def _arrays(material: Material, m: float, dim: int = 2) -> dict:
+    return stencil_arrays(float(material.horizon), float(m), material.influence, dim)
+
+
+def _dim(arrays: dict) -> int:
+    """The dimension of a stencil's arrays (static: a shape)."""
+    return arrays["unit"].shape[1]
 
 
 def energy_density_on(strain, material: Material, arrays: dict):
@@ -105,38 +136,61 @@ def energy_density_on(strain, material: Material, arrays: dict):
     return jnp.sum(arrays["density_weight"] * material.g(arrays["sqrt_r"] * S))
 
 
-def energy_density(strain, material: Material, m: float):
+def energy_density(strain, material: Material, m: float, dim: int = 2):
     """Energy density ``w(eps_)`` (J/m^3) of an interior node under ``u = eps_ x``.
 
     Args:
-        strain: (2, 2) displacement gradient; only its symmetric part enters
+        strain: (d, d) displacement gradient; only its symmetric part enters
             (``S = e . eps_ e``).
         material: constants, horizon and influence.
         m: ``eps / h``.
+        dim: 2 or 3 (the shape of ``strain``).
 
     Returns:
-        ``sum_d w_d / h^2 g(sqrt(r_d) e_d . eps_ e_d)``.
+        ``sum_d w_d / h^d g(sqrt(r_d) e_d . eps_ e_d)``.
     """
-    return energy_density_on(strain, material, _arrays(material, m))
+    return energy_density_on(strain, material, _arrays(material, m, dim))
 
 
 def _voigt(v):
-    return jnp.array([[v[0], v[2]], [v[2], v[1]]])
+    """The symmetric strain of a Voigt vector: ``(e11, e22, e12)`` in 2-D, ``(e11, e22, e33,
+    e23, e13, e12)`` in 3-D (tensor shears, not engineering ones)."""
+    if v.shape[0] == 3:
+        return jnp.array([[v[0], v[2]], [v[2], v[1]]])
+    return jnp.array([[v[0], v[5], v[4]], [v[5], v[1], v[3]], [v[4], v[3], v[2]]])
+
+
+def hessian_on(material: Material, arrays: dict):
+    """The exact Hessian of ``w`` at zero strain in the Voigt variables of ``_voigt``
+    ((3, 3) in 2-D, (6, 6) in 3-D)."""
+    n = 3 if _dim(arrays) == 2 else 6
+    zero = jnp.zeros(n, jnp.result_type(material.c, float))
+    return jax.hessian(lambda v: energy_density_on(_voigt(v), material, arrays))(zero)
 
 
 def stiffness_on(material: Material, arrays: dict):
-    """Lattice stiffness ``(C11, C12, C66)`` (Pa) from the exact Hessian of ``w`` at zero.
+    """Lattice stiffness (Pa) from the exact Hessian of ``w`` at zero.
 
-    With ``v = (e11, e22, e12)``: ``C11 = d2w/de11^2``, ``C12 = d2w/de11 de22``,
-    ``C66 = d2w/de12^2 / 4``.
+    2-D, ``(C11, C12, C66)`` with ``v = (e11, e22, e12)``: ``C11 = d2w/de11^2``,
+    ``C12 = d2w/de11 de22``, ``C66 = d2w/de12^2 / 4``.  3-D (cubic symmetry), ``(C11, C12,
+    C44)`` with ``v = (e11, e22, e33, e23, e13, e12)``: ``C11 = d2w/de11^2``, ``C12 =
+    d2w/de11 de22``, ``C44 = d2w/de12^2 / 4`` (``w = 2 C44 e12^2 + ...``).
     """
-    zero = jnp.zeros(3, jnp.result_type(material.c, float))
-    H = jax.hessian(lambda v: energy_density_on(_voigt(v), material, arrays))(zero)
-    return H[0, 0], H[0, 1], H[2, 2] / 4.0
+    H = hessian_on(material, arrays)
+    if _dim(arrays) == 2:
+        return H[0, 0], H[0, 1], H[2, 2] / 4.0
+    return H[0, 0], H[0, 1], H[5, 5] / 4.0
 
 
 def elastic_moduli_on(material: Material, arrays: dict) -> dict:
     """``elastic_moduli`` on the stencil ``arrays``."""
+    if _dim(arrays) == 3:
+        C11, C12, C44 = stiffness_on(material, arrays)
+        mu = (C11 - C12 + 3.0 * C44) / 5.0
+        lam = (C11 + 4.0 * C12 - 2.0 * C44) / 5.0
+        return {"C11": C11, "C12": C12, "C44": C44, "mu": mu, "lambda": lam,
+                "E": mu * (3.0 * lam + 2.0 * mu) / (lam + mu), "nu": lam / (2.0 * (lam + mu)),
+                "zener": 2.0 * C44 / (C11 - C12)}
     C11, C12, C66 = stiffness_on(material, arrays)
     mu = (C11 - C12 + 2.0 * C66) / 4.0
     lam = (C11 + 3.0 * C12 - 2.0 * C66) / 4.0
@@ -145,14 +199,15 @@ def elastic_moduli_on(material: Material, arrays: dict) -> dict:
             "zener": 2.0 * C66 / (C11 - C12)}
 
 
-def elastic_moduli(material: Material, m: float) -> dict:
+def elastic_moduli(material: Material, m: float, dim: int = 2) -> dict:
     """Effective isotropic moduli of the lattice (orientation average of its stiffness).
 
     Returns:
-        dict of jax scalars: ``C11, C12, C66`` (Pa, lattice axes), ``mu, lambda, E`` (Pa),
-        ``nu``, and ``zener = 2 C66 / (C11 - C12)`` (1 for an isotropic lattice).
+        dict of jax scalars: ``C11, C12, C66`` (2-D) or ``C11, C12, C44`` (3-D) (Pa, lattice
+        axes), ``mu, lambda, E`` (Pa), ``nu``, and the Zener ratio ``zener = 2 C66 / (C11 -
+        C12)`` (``2 C44 / (C11 - C12)`` in 3-D; 1 for an isotropic lattice).
     """
-    return elastic_moduli_on(material, _arrays(material, m))
+    return elastic_moduli_on(material, _arrays(material, m, dim))
 
 
 def fracture_energy_on(material: Material, arrays: dict, k: float | None = None):
@@ -164,19 +219,20 @@ def fracture_energy_on(material: Material, arrays: dict, k: float | None = None)
     return jnp.sum(wts * material.g(sqrt_r * k * material.critical_strain(sqrt_r)))
 
 
-def fracture_energy(material: Material, m: float, k: float | None = None):
-    """Energy per unit length (J/m^2) to separate the lattice across ``x2 = 0``.
+def fracture_energy(material: Material, m: float, k: float | None = None, dim: int = 2):
+    """Energy per unit length (2-D) or area (3-D) (J/m^2) to separate the lattice across
+    ``x2 = 0``.
 
-    ``Gc = sum_{dy > 0} (dy/h) 2 w_d g_final`` with ``g_final = c`` when ``k`` is None
+    ``Gc = sum_{dy > 0} (dy/h^(d-1)) 2 w_d g_final`` with ``g_final = c`` when ``k`` is None
     (every crossing pair taken to full separation) and ``g(sqrt(r) k S_c(r))`` otherwise
     (each bond breaks at ``|S| = k S_c``, losing its stored energy).
     """
-    return fracture_energy_on(material, _arrays(material, m), k)
+    return fracture_energy_on(material, _arrays(material, m, dim), k)
 
 
-def effective_moduli(material: Material, m: float, k: float | None = None) -> dict:
+def effective_moduli(material: Material, m: float, k: float | None = None, dim: int = 2) -> dict:
     """``elastic_moduli`` plus ``Gc`` (``fracture_energy``)."""
-    return {**elastic_moduli(material, m), "Gc": fracture_energy(material, m, k)}
+    return {**elastic_moduli(material, m, dim), "Gc": fracture_energy(material, m, k, dim)}
 
 
 @jax.jit
@@ -203,28 +259,35 @@ def in_float64(fn):
 
 @in_float64
 def measure(c: float, beta: float, horizon: float, m: float, influence: str = "normalized",
-            k: float | None = None) -> dict:
-    """Effective moduli of ``(c, beta)`` on the lattice ``(horizon, m)``, as floats."""
-    out = moduli_on(c, beta, stencil_arrays(horizon, m, influence), None if k is None else float(k))
+            k: float | None = None, dim: int = 2) -> dict:
+    """Effective moduli of ``(c, beta)`` on the lattice ``(horizon, m)`` in ``dim``
+    dimensions, as floats."""
+    out = moduli_on(c, beta, stencil_arrays(horizon, m, influence, dim), None if k is None else float(k))
     return {key: float(v) for key, v in out.items()}
 
 
-def lattice_factors(m: float, influence: str = "normalized", k: float | None = None) -> tuple[float, float]:
+def lattice_factors(m: float, influence: str = "normalized", k: float | None = None,
+                    dim: int = 2) -> tuple[float, float]:
     """``(f_E, f_G)`` with ``E_lattice = f_E c beta`` and ``Gc_lattice = f_G c`` (unit horizon).
 
-    The continuum values are ``f_E = 5 M / 4`` (``E = 5 mu / 2``, ``mu = M c beta / 2``) and
-    ``f_G = 4 M / pi``.  Exact because ``g''(0) = 2 c beta`` and ``g_final`` is ``c`` times
-    a number.
+    The continuum values are, in 2-D, ``f_E = 5 M / 4`` (``E = 5 mu / 2``, ``mu = M c beta /
+    2``) and ``f_G = 4 M / pi``; in 3-D ``f_E = M_3`` (``mu = 2 M_3 c beta / 5``) and ``f_G =
+    3 M_3 / 2``.  Exact because ``g''(0) = 2 c beta`` and ``g_final`` is ``c`` times a number.
     """
-    mod = measure(1.0, 1.0, 1.0, m, influence, k)
+    mod = measure(1.0, 1.0, 1.0, m, influence, k, dim)
     return mod["E"], mod["Gc"]
 
 
-def lattice_errors(m: float, influence: str = "normalized", k: float | None = None) -> dict:
-    """Relative lattice errors of ``E`` (= of ``mu`` and ``lambda``), ``C11``, ``C66`` and
-    ``Gc`` against the closed forms (``material.continuum_moduli``, ``Gc = 4 c M / pi``) at the
-    same ``(c, beta)``, and ``nu - 1/4``."""
-    mod = measure(1.0, 1.0, 1.0, m, influence, k)
+def lattice_errors(m: float, influence: str = "normalized", k: float | None = None, dim: int = 2) -> dict:
+    """Relative lattice errors of ``E`` (= of ``mu`` and ``lambda``), ``C11``, ``C66`` (3-D:
+    ``C44``) and ``Gc`` against the closed forms (``material.continuum_moduli``; ``Gc = 4 c M /
+    pi``, 3-D ``3 c M_3 / 2``) at the same ``(c, beta)``, and ``nu - 1/4``."""
+    mod = measure(1.0, 1.0, 1.0, m, influence, k, dim)
+    if dim == 3:
+        ref = continuum_moduli(1.0, 1.0, influence, dim=3)
+        mu = ref["mu"]
+        return {"E": mod["E"] / ref["E"] - 1, "C11": mod["C11"] / (2 * mu + ref["lambda"]) - 1,
+                "C44": mod["C44"] / mu - 1, "Gc": mod["Gc"] / ref["Gc"] - 1, "nu": mod["nu"] - POISSON}
     M = influence_moment(influence)
     mu = lam = M / 2.0
     return {"E": mod["E"] / (mu * (3 * lam + 2 * mu) / (lam + mu)) - 1,

@@ -52,7 +52,8 @@ def influence_value(influence: str, r):
 
 
 def lame_from_young(E: float) -> float:
-    """``mu = lambda`` of an isotropic plane-strain material with ``nu = 1/4``."""
+    """``mu = lambda`` of an isotropic material with ``nu = 1/4`` (2-D plane strain and 3-D
+    alike: ``E = 5 mu / 2``)."""
     nu = POISSON
     return E * nu / ((1 + nu) * (1 - 2 * nu))
 
@@ -60,25 +61,44 @@ def lame_from_young(E: float) -> float:
 def paper_constants(E: float, Gc: float, influence: str = "normalized") -> tuple[float, float]:
     """The paper's closed-form calibration (NLMech ``rnpBond.cpp``): ``c = pi Gc/(4M)``,
     ``beta = 4 lambda/(c M)``.  Gives c = 392.699, beta = 1.32009e7 for the paper's material,
-    but a material with ``E_eff`` about twice ``E`` (docs/calibration.md)."""
+    but a material with ``E_eff`` about twice ``E`` (docs/calibration.md).  2-D only: the
+    paper has no 3-D calibration."""
     M = influence_moment(influence)
     c = math.pi * Gc / (4.0 * M)
     return c, 4.0 * lame_from_young(E) / (c * M)
 
 
-def continuum_constants(E: float, Gc: float, influence: str = "normalized") -> tuple[float, float]:
+def continuum_constants(E: float, Gc: float, influence: str = "normalized", dim: int = 2) -> tuple[float, float]:
     """Closed-form constants that give ``E`` and ``Gc`` for the model as written, in the
-    continuum limit: ``c = pi Gc/(4M)``, ``beta = 2 lambda/(c M)``."""
+    continuum limit: in 2-D ``c = pi Gc/(4M)``, ``beta = 2 lambda/(c M)``; in 3-D
+    ``c = 2 Gc / (3 M_3)``, ``beta = 5 lambda / (2 c M_3)`` (docs/calibration.md, "Three
+    dimensions")."""
+    if dim == 3:
+        M = influence_moment(influence, dim=3)
+        c = 2.0 * Gc / (3.0 * M)
+        return c, 5.0 * lame_from_young(E) / (2.0 * c * M)
+    if dim != 2:
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
     M = influence_moment(influence)
     c = math.pi * Gc / (4.0 * M)
     return c, 2.0 * lame_from_young(E) / (c * M)
 
 
-def continuum_moduli(c: float, beta: float, influence: str = "normalized") -> dict:
-    """Effective ``E``, ``mu = lambda`` and ``Gc`` of constants in the continuum limit."""
+def continuum_moduli(c: float, beta: float, influence: str = "normalized", dim: int = 2) -> dict:
+    """Effective ``E``, ``mu = lambda`` and ``Gc`` of constants in the continuum limit: in 2-D
+    ``mu = M c beta / 2``, ``Gc = 4 c M / pi``; in 3-D ``mu = 2 M_3 c beta / 5``, ``Gc = 3 c
+    M_3 / 2`` (in ``d`` dimensions ``mu = 2 c beta M_d / (d + 2)``, ``Gc = 2 (omega_{d-1} /
+    omega_d) c M_d``)."""
+    nu = POISSON
+    if dim == 3:
+        M = influence_moment(influence, dim=3)
+        lam = 2.0 * M * c * beta / 5.0
+        return {"mu": lam, "lambda": lam, "E": lam * (1 + nu) * (1 - 2 * nu) / nu,
+                "nu": nu, "Gc": 1.5 * c * M}
+    if dim != 2:
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
     M = influence_moment(influence)
     lam = M * c * beta / 2.0
-    nu = POISSON
     return {"mu": lam, "lambda": lam, "E": lam * (1 + nu) * (1 - 2 * nu) / nu,
             "nu": nu, "Gc": 4.0 / math.pi * c * M}
 
