@@ -25,7 +25,7 @@ class Scene:
 
     Attributes:
         model: the compiled part (``Model``).
-        positions: ``(N, 2)`` reference positions, m.
+        positions: ``(N, d)`` reference positions, m.
         meta: how the scene was built (horizon, m, h, preset, the spec as JSON, ...).
     """
 
@@ -35,8 +35,8 @@ class Scene:
 
     @property
     def volumes(self) -> np.ndarray:
-        """``(N,)`` node volumes (areas per unit thickness), m^2."""
-        return np.full(len(self.positions), self.meta["h"] ** 2)
+        """``(N,)`` node volumes: m^2 (areas per unit thickness) in 2-D, m^3 in 3-D."""
+        return np.full(len(self.positions), self.meta["h"] ** np.shape(self.positions)[1])
 
     @property
     def n_nodes(self) -> int:

@@ -193,9 +193,6 @@ class Body:
             object.__setattr__(self, "origin", (0.0,) * self.dim)
         else:
             finite_point("origin", self.origin)
-            if len(self.origin) != self.dim:
-                raise ValueError(f"origin: a {self.dim}-D body ({'with' if self.dim == 3 else 'without'} "
-                                 f"depth) has a {self.dim}-D origin, got {list(self.origin)!r}")
         for i, hole in enumerate(self.holes):
             if hole.shape in ("edge", "face"):
                 raise ValueError(f"holes.{i}.shape: a hole is a rectangle, disc or polygon "
@@ -423,6 +420,8 @@ class SceneSpec:
         if b.dim != d:
             raise ValueError("body.depth: " + ("a 3-D body (dim = 3) needs its depth (m)" if d == 3 else
                                                "a 2-D body (dim = 2) has no depth; set dim = 3 for a 3-D box"))
+        if len(b.origin) != d:
+            raise ValueError(f"body.origin: a {d}-D body has a {d}-D origin, got {list(b.origin)!r}")
         regions = [(f"body.holes.{i}", r) for i, r in enumerate(b.holes)]
         regions += [(f"material.no_fail.{i}", r) for i, r in enumerate(self.material.no_fail)]
         regions += [(f"loads.{i}.region", load.region) for i, load in enumerate(self.loads)]
