@@ -29,6 +29,17 @@ long-wave modulus for that direction and polarisation: along x ``C11`` (longitud
 ``lambda + 2 mu`` and ``mu`` of ``virtual_tests.elastic_moduli``, so the waves measure the
 same ``E`` and ``nu`` as the static test, through the dynamics.
 
+Three dimensions (``dim=3``).  The cell of the cubic lattice is ``N x ny x ny`` nodes at
+``(i + 1/2, j + 1/2, k + 1/2) h``, ``ny = 2 R + 1`` (``R`` the stencil's reach), closed as
+above in ``(i, j)`` and by ``(i, j, k + ny) = (i, j, k)``: every node has the full 3-D stencil
+of distinct neighbours.  ``"diagonal"`` is the face diagonal ``[1, 1, 0]``.  Polarisations
+``"longitudinal"``, ``"transverse"`` (the in-plane tangent: ``e2`` along x, ``[-1, 1, 0] /
+sqrt(2)`` along the diagonal) and ``"transverse_z"`` (``e3``).  ``rho c^2`` is ``C11``,
+``C44``, ``C44`` along x and ``(C11 + C12 + 2 C44) / 2``, ``(C11 - C12) / 2``, ``C44`` along
+the diagonal; the Voigt averages ``(L_x + 4 L_diagonal) / 5 = lambda + 2 mu`` and ``(3 T_x +
+2 T_diagonal) / 5 = mu`` are the isotropic moduli of ``virtual_tests`` (``dim=3``)
+(tests/test_wave3d.py; docs/calibration.md, "Three dimensions").
+
 Everything is differentiable in ``(c, beta)`` through the ``lax.scan`` of ``rollout``;
 ``checkpoint=True`` bounds the reverse-mode memory to one block of steps plus one carry per
 frame.
@@ -53,6 +64,10 @@ from ..dynamics.stepper import initial_state, rollout
 
 DIRECTIONS = {"x": 0, "diagonal": 1}
 POLARISATIONS = ("longitudinal", "transverse")
+#: 3-D: ``"transverse"`` is the in-plane tangent (``e2`` along x, ``[-1, 1, 0] / sqrt(2)`` along
+#: the diagonal), ``"transverse_z"`` the polarisation ``e3``.
+POLARISATIONS_3D = ("longitudinal", "transverse", "transverse_z")
+_KEYS = {"longitudinal": "L", "transverse": "T", "transverse_z": "Tz"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +77,8 @@ class WaveCell:
     Attributes:
         model: ``Model`` on ``PaddedBonds`` (no load, no failure).
         s: (N_nodes,) coordinate along the wave normal, m, centred on the pulse.
-        normal: unit wave normal; ``tangent`` the in-plane unit normal to it.
+        normal: unit wave normal; ``tangent`` the unit normal to it in the ``x1 x2`` plane;
+            in 3-D ``binormal`` is ``e3`` (None in 2-D).
         length: period along ``s``, m.
         horizon, m: ``eps`` and ``eps / h``.
     """
@@ -74,42 +90,62 @@ class WaveCell:
     length: float
     horizon: float
     m: float
+    binormal: np.ndarray | None = None
+
+    @property
+    def dim(self) -> int:
+        return len(self.normal)
 
     def polarisation(self, kind: str) -> np.ndarray:
-        if kind not in POLARISATIONS:
-            raise ValueError(f"unknown polarisation {kind!r}; choose one of {POLARISATIONS}")
+        kinds = POLARISATIONS if self.dim == 2 else POLARISATIONS_3D
+        if kind not in kinds:
+            raise ValueError(f"unknown polarisation {kind!r}; choose one of {kinds}")
+        if kind == "transverse_z":
+            return self.binormal
         return self.normal if kind == "longitudinal" else self.tangent
 
 
 def wave_cell(horizon: float, m: float, direction: str = "x", length: float | None = None,
               influence: str = "normalized", c: float = 400.0, beta: float = 6.5e6,
-              rho: float = 1200.0) -> WaveCell:
+              rho: float = 1200.0, dim: int = 2) -> WaveCell:
     """Build a periodic cell (``length`` along the normal, default 64 horizons).
 
     ``c``, ``beta``, ``rho`` are the model's default material; observables take their own.
+    ``dim=3``: an ``N x ny x ny`` cell of the cubic lattice, periodic in ``x3`` with period
+    ``ny`` (``"diagonal"`` is the face diagonal ``[1, 1, 0]``).
     """
     require_x64(what="wave_cell")
     if direction not in DIRECTIONS:
         raise ValueError(f"unknown direction {direction!r}; choose one of {tuple(DIRECTIONS)}")
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
     sigma = DIRECTIONS[direction]
     h = horizon / m
     a = h / math.sqrt(1 + sigma * sigma)  # spacing of the classes along s
     length = 64 * horizon if length is None else length
     N = int(math.ceil(length / a))
-    offsets = stencil_offsets(m, half=False)
+    offsets = stencil_offsets(m, half=False, dim=dim)
     reach = int(np.abs(offsets).max())
     ny = 2 * reach + 1
     if N <= 2 * reach * (1 + sigma) + 1:
         raise ValueError("the cell is too short for the stencil")
-    I, J = np.meshgrid(np.arange(N), np.arange(ny), indexing="ij")
-    I, J = I.ravel(), J.ravel()
-    n_nodes = N * ny
+    if dim == 2:
+        I, J = np.meshgrid(np.arange(N), np.arange(ny), indexing="ij")
+        I, J = I.ravel(), J.ravel()
+        n_nodes = N * ny
+    else:
+        I, J, Z = np.meshgrid(np.arange(N), np.arange(ny), np.arange(ny), indexing="ij")
+        I, J, Z = I.ravel(), J.ravel(), Z.ravel()
+        n_nodes = N * ny * ny
     nbr = np.empty((n_nodes, len(offsets)), np.int64)
-    for k, (dx, dy) in enumerate(offsets):
-        j2 = J + dy
+    for k, d in enumerate(offsets):
+        j2 = J + d[1]
         q = np.floor_divide(j2, ny)
-        nbr[:, k] = ((I + dx + q * sigma * ny) % N) * ny + (j2 - q * ny)
-    if any(len(set(row)) != len(row) for row in nbr) or np.any(nbr == np.arange(n_nodes)[:, None]):
+        nbr[:, k] = ((I + d[0] + q * sigma * ny) % N) * ny + (j2 - q * ny)
+        if dim == 3:
+            nbr[:, k] = nbr[:, k] * ny + (Z + d[2]) % ny
+    srt = np.sort(nbr, axis=1)
+    if np.any(srt[:, 1:] == srt[:, :-1]) or np.any(nbr == np.arange(n_nodes)[:, None]):
         raise ValueError("the periodic cell maps two bonds of a node onto one neighbour")
     r = np.linalg.norm(offsets, axis=1) * h
     unit = offsets / np.linalg.norm(offsets, axis=1)[:, None]
@@ -117,8 +153,8 @@ def wave_cell(horizon: float, m: float, direction: str = "x", length: float | No
     bonds = PaddedBonds(
         neighbours=jnp.asarray(nbr, jnp.int32), valid=jnp.ones(nbr.shape, bool),
         coef=full(bond_weight(offsets, horizon, h, influence)), sqrt_r=full(np.sqrt(r)), inv_r=full(1.0 / r),
-        unit=jnp.asarray(np.broadcast_to(unit, (n_nodes, len(offsets), 2)).copy(), jnp.float64),
-        node_volume=jnp.full((n_nodes, 1), h * h, jnp.float64))
+        unit=jnp.asarray(np.broadcast_to(unit, (n_nodes, len(offsets), dim)).copy(), jnp.float64),
+        node_volume=jnp.full((n_nodes, 1), h * h if dim == 2 else h * h * h, jnp.float64))
     f64 = lambda v: jnp.asarray(v, jnp.float64)
     material = Material(f64(c), f64(beta), f64(rho), float(horizon), influence)
     model = Model(bonds=bonds, material=material)
@@ -126,7 +162,10 @@ def wave_cell(horizon: float, m: float, direction: str = "x", length: float | No
     s = ((cls + N // 2) % N - N // 2) * a
     normal = np.array([1.0, sigma]) / math.sqrt(1 + sigma * sigma)
     tangent = np.array([-normal[1], normal[0]])
-    return WaveCell(model, s, normal, tangent, N * a, float(horizon), float(m))
+    if dim == 2:
+        return WaveCell(model, s, normal, tangent, N * a, float(horizon), float(m))
+    return WaveCell(model, s, np.append(normal, 0.0), np.append(tangent, 0.0), N * a, float(horizon),
+                    float(m), np.array([0.0, 0.0, 1.0]))
 
 
 def pulse_moments(cell: WaveCell, material: Material, *, polarisation: str = "longitudinal",
@@ -172,47 +211,71 @@ class WaveSetup:
 
 def wave_setup(horizon: float, m: float, influence: str = "normalized", c: float = 400.0,
                beta: float = 6.5e6, rho: float = 1200.0, width: float = 4.0, travel: float = 8.0,
-               n_outer: int = 4, courant: float = 0.5) -> WaveSetup:
-    """Cells for both directions and a run in which the longitudinal pulse of half-width
-    ``width`` horizons travels ``travel`` horizons (at the speed of ``(c, beta, rho)``); the
-    cell is ``2 (travel + 6 width)`` horizons long, so the pulse stays ``exp(-36)`` small at
-    its ends.  ``dt = courant`` times the stable limit (``stability.critical_time_step``).
+               n_outer: int = 4, courant: float = 0.5, dim: int = 2, directions=None) -> WaveSetup:
+    """Cells for both directions (or those of ``directions``) and a run in which the
+    longitudinal pulse of half-width ``width`` horizons travels ``travel`` horizons (at the
+    speed of ``(c, beta, rho)``); the cell is ``2 (travel + 6 width)`` horizons long, so the
+    pulse stays ``exp(-36)`` small at its ends.  ``dt = courant`` times the stable limit
+    (``stability.critical_time_step``).  ``dim=3``: the cells of the cubic lattice.
 
     Not cached: building the cells takes about 0.1 s at ``m = 4`` (2.5 mm, measured roughly on
     a loaded 2-core VM; 0.6 s the first time), against seconds for the runs of ``wave_moduli``
     that use them, so each call builds its own (nothing a caller changes reaches another).
+    In 3-D (``m = 4``: 250 bonds a node, 49 nodes a row; 5,537 nodes along x for ``width =
+    travel = 2``) about 2 s.
     """
     length = 2 * (travel + 6 * width) * horizon
-    cells = {d: wave_cell(horizon, m, d, length, influence, c, beta, rho) for d in DIRECTIONS}
+    directions = tuple(DIRECTIONS) if directions is None else tuple(directions)
+    cells = {d: wave_cell(horizon, m, d, length, influence, c, beta, rho, dim) for d in directions}
     dt = courant * min(critical_time_step(cell.model) for cell in cells.values())
-    speed = math.sqrt(1.5 * influence_moment(influence) * c * beta / rho)  # sqrt(3 mu / rho)
+    if dim == 2:
+        speed = math.sqrt(1.5 * influence_moment(influence) * c * beta / rho)  # sqrt(3 mu / rho)
+    else:
+        speed = math.sqrt(1.2 * influence_moment(influence, 3) * c * beta / rho)  # sqrt(3 mu / rho)
     n_steps = int(math.ceil(travel * horizon / speed / dt))
     n_inner = max(1, int(math.ceil(n_steps / n_outer)))
     return WaveSetup(cells, width * horizon, dt, n_inner, n_outer)
 
 
 def wave_moduli(c, beta, setup: WaveSetup, rho: float = 1200.0, checkpoint: bool = True,
-                polarisations=POLARISATIONS) -> dict:
-    """Long-wave moduli ``rho c^2`` (Pa) of the four plane waves and the isotropic moduli.
+                polarisations=None) -> dict:
+    """Long-wave moduli ``rho c^2`` (Pa) of the plane waves and the isotropic moduli.
+
+    ``polarisations`` defaults to ``POLARISATIONS`` (2-D) or ``POLARISATIONS_3D`` (3-D).
 
     Returns:
         dict of jax scalars: ``L_x, L_diagonal, T_x, T_diagonal`` (``rho c^2`` for each
-        polarisation and direction), and, from the direction means ``L = lambda + 2 mu``
-        and ``T = mu``, ``mu``, ``lambda``, ``E``, ``nu``, ``c_l = sqrt(L / rho)``.
-        Differentiable in ``c`` and ``beta``.
+        polarisation and direction; in 3-D also ``Tz_x, Tz_diagonal`` for ``e3``), and,
+        when both directions are there, from the isotropic (orientation-averaged)
+        ``L = lambda + 2 mu`` and ``T = mu``: ``c_l = sqrt(L / rho)`` and (with the
+        transverse waves) ``mu``, ``lambda``, ``E``, ``nu``.  In 2-D ``L`` and ``T`` are
+        the direction means; in 3-D ``L = (L_x + 4 L_diagonal) / 5`` and ``T = (3 T_x + 2
+        T_diagonal) / 5`` (the Voigt averages ``(3 C11 + 2 C12 + 4 C44) / 5`` and ``(C11 -
+        C12 + 3 C44) / 5`` of a cubic lattice).  Differentiable in ``c`` and ``beta``.
     """
     out = {}
+    dim = next(iter(setup.cells.values())).dim
+    if polarisations is None:
+        polarisations = POLARISATIONS if dim == 2 else POLARISATIONS_3D
     for d, cell in setup.cells.items():
         mat = Material(jnp.asarray(c, jnp.float64), jnp.asarray(beta, jnp.float64), jnp.asarray(rho, jnp.float64),
                        cell.horizon, cell.model.material.influence)
         for pol in polarisations:
             c2 = wave_speed_squared(cell, mat, polarisation=pol, width=setup.width, dt=setup.dt,
                                     n_inner=setup.n_inner, n_outer=setup.n_outer, checkpoint=checkpoint)
-            out[f"{pol[0].upper()}_{d}"] = rho * c2
-    L = 0.5 * (out["L_x"] + out["L_diagonal"])
+            out[f"{_KEYS[pol]}_{d}"] = rho * c2
+    if "L_x" not in out or "L_diagonal" not in out:
+        return out
+    if dim == 2:
+        L = 0.5 * (out["L_x"] + out["L_diagonal"])
+    else:
+        L = (out["L_x"] + 4 * out["L_diagonal"]) / 5
     out["c_l"] = jnp.sqrt(L / rho)
     if "transverse" in polarisations:
-        mu = 0.5 * (out["T_x"] + out["T_diagonal"])
+        if dim == 2:
+            mu = 0.5 * (out["T_x"] + out["T_diagonal"])
+        else:
+            mu = (3 * out["T_x"] + 2 * out["T_diagonal"]) / 5
         lam = L - 2 * mu
         out.update(mu=mu, **{"lambda": lam}, E=mu * (3 * lam + 2 * mu) / (lam + mu), nu=lam / (2 * (lam + mu)))
     return out
@@ -239,8 +302,8 @@ class WaveFit:
 def fit_beta_to_wave_speed(target_speed: float, c: float, beta0: float, setup: WaveSetup,
                            rho: float = 1200.0, rtol: float = 1e-10, max_iter: int = 10) -> WaveFit:
     """Fit ``beta`` at fixed ``c`` so that the direction-mean longitudinal long-wave speed
-    ``c_l = sqrt((L_x + L_diagonal) / (2 rho))``, measured through the stepper, equals
-    ``target_speed``.
+    ``c_l = sqrt((L_x + L_diagonal) / (2 rho))`` (3-D: ``sqrt((L_x + 4 L_diagonal) / (5
+    rho))``), measured through the stepper, equals ``target_speed``.
 
     Gauss-Newton on the residual ``r(theta) = log(c_l / target)`` in ``theta = log beta``:
     ``theta <- theta - r / r'``, with ``r'`` by reverse mode through the checkpointed
