@@ -193,3 +193,10 @@ def test_cli_calibrate_3d(capsys, fit3):
     c, beta, E, nu, Gc = rows["continuum"]
     assert (c, beta) == pytest.approx(continuum_constants(E0, GC0, dim=3), rel=1e-5)
     assert E == pytest.approx(E0 * 0.98165, rel=1e-4) and Gc == pytest.approx(GC0 * 0.94882, rel=1e-4)
+
+
+def test_3d_table_is_a_fresh_fit():
+    """``fit._TABLE_3D`` (what 3-D scenes read, to skip a compile) equals a fresh fit."""
+    with jax.enable_x64(True):
+        for (m, influence), unit in sorted(calibration._TABLE_3D.items()):
+            assert unit == pytest.approx(calibration._computed_unit_fit(m, influence, None, 3), rel=1e-10)

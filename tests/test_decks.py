@@ -48,7 +48,7 @@ save_every = 1e-6
 
 #: Each bundled deck at a coarse horizon (a fast build): (override, integrated nodes, unique bonds).
 COARSE = {"sen": ("horizon=1e-2", 2400, 50312), "crack_branching": ("horizon=4e-3", 2000, 41512),
-          "kalthoff_winkler": ("horizon=1e-2", 1600, 33072)}
+          "kalthoff_winkler": ("horizon=1e-2", 1600, 33072), "wave_3d": ("horizon=6e-3", 4320, 160352)}
 
 
 def test_bundled_decks_parse_and_build():

@@ -183,6 +183,13 @@ _TABLE = {
     (6.0, "paper"): (9.635380376431845, 1.0068857161481912),
     (8.0, "paper"): (9.548636535417296, 1.0116377860994488),
 }
+#: The same on the 3-D cubic lattice (``dim=3``), for the common ``m``.
+_TABLE_3D = {
+    (3.0, "normalized"): (1.244220866519299, 1.411192627329723),
+    (3.0, "paper"): (14.930650398231569, 1.4111926273297482),
+    (4.0, "normalized"): (1.1710409571812, 1.4498373066274493),
+    (4.0, "paper"): (14.052491486174407, 1.4498373066274592),
+}
 
 
 def _computed_unit_fit(m: float, influence: str, k: float | None, dim: int = 2) -> tuple[float, float]:
@@ -201,8 +208,9 @@ def _computed_unit_fit(m: float, influence: str, k: float | None, dim: int = 2) 
 
 def _unit_fit(m: float, influence: str, k, dim: int = 2) -> tuple[float, float]:
     m, k = float(m), None if k is None else float(k)
-    if dim == 2 and k is None and (m, influence) in _TABLE:
-        return _TABLE[(m, influence)]
+    table = _TABLE if dim == 2 else _TABLE_3D
+    if k is None and (m, influence) in table:
+        return table[(m, influence)]
     return _computed_unit_fit(m, influence, k, dim)
 
 
@@ -215,7 +223,7 @@ def calibrated_constants(E: float, Gc: float, horizon: float, m: float, influenc
     ``horizon`` is accepted for the signature but does not enter (the fit is free of ``h``
     at fixed ``m``).  ``failure_k = 10`` changes ``Gc`` by ``exp(-50)``, below float64
     round-off, so the default (full separation) also serves the failing model.  ``dim=3``:
-    the 3-D lattice's fit, always computed (no table).
+    the 3-D lattice's fit, from ``_TABLE_3D`` or computed.
     """
     if influence not in ("normalized", "paper"):
         raise ValueError(f"unknown influence {influence!r}")
