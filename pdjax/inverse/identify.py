@@ -17,16 +17,23 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
+from . import gradient
 from .observe import capped_t_end, observe_fn
 
 #: Backtracking line search: sufficient-decrease constant and most halvings of the step.
 ARMIJO = 1e-4
 MAX_BACKTRACKS = 20
+
+
+def misfit(frames, observed, scale):
+    """The loss ``identify`` minimises: the mean squared misfit over the observations'
+    largest magnitude."""
+    r = (frames - observed) / scale
+    return jnp.mean(r * r)
 
 
 @dataclass
@@ -53,7 +60,7 @@ class Identification:
 
 def identify(scene, points, observed, params=("c", "beta"), start=None, steps: int = 30,
              t_end: float | None = None, dt="auto", save_every: float = 10e-6, rtol: float = 1e-12,
-             progress=None) -> Identification:
+             progress=None, mode: str = "forward") -> Identification:
     """Fit ``params`` so that ``observe(scene, points, ...)`` matches ``observed``.
 
     Args:
@@ -68,6 +75,9 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
         dt, save_every: as ``observe``.
         rtol: stop when the loss changes by less than this fraction.
         progress: a callable ``(iteration, loss, params)`` called after each iteration.
+        mode: how the gradient is taken, ``"forward"`` (one JVP of the run per fitted
+            constant, about 1.3 forward runs each) or ``"reverse"`` (about 8 forward runs
+            whatever their number; ``gradient``'s docstring).
 
     Returns:
         An ``Identification``.
@@ -86,16 +96,19 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
     start = {k: float((start or {}).get(k, attrs[k] if k in attrs else attrs[f"load_{k}"])) for k in params}
     scale = float(jnp.max(jnp.abs(observed))) or 1.0
     names = tuple(params)
+    # the scene's arrays, the record and the parameters are arguments of one module-level
+    # compiled program (gradient.value_and_grad): a second fit of the same shapes reuses it
+    aux = (observed, jnp.asarray(scale, observed.dtype))
+    run = (fn.probe, fn.dt, fn.per_save, fn.n_outer)
 
-    def loss(theta):
-        values = {k: jnp.exp(theta[i]) for i, k in enumerate(names)}
-        r = (fn(values) - observed) / scale
-        return jnp.mean(r * r)
+    def value_and_grad(theta):
+        return gradient.value_and_grad(misfit, names, scene.model, theta, aux, *run, mode=mode, log=True)
+
+    def loss_only(theta):
+        return gradient.value(misfit, names, scene.model, theta, aux, *run, log=True)
 
     t0 = time.perf_counter()
     theta = jnp.log(jnp.asarray([start[k] for k in names], observed.dtype))
-    value_and_grad = jax.jit(jax.value_and_grad(loss))
-    loss_only = jax.jit(loss)
     direction = optax.scale_by_lbfgs(memory_size=10)
     state = direction.init(theta)
     value, grad = value_and_grad(theta)

@@ -27,8 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..dynamics.timeline import capped_t_end, check_time, resolve_time_step
-from ..dynamics.stepper import initial_state, rollout
 from ..model.geometry import cell_index
+from . import gradient
 
 #: Constants ``observe`` differentiates with respect to (and load values by load name).
 PARAMETERS = ("c", "beta", "rho", "f0")
@@ -101,11 +101,7 @@ def interpolation(scene, points) -> Interpolation:
 
 @eqx.filter_jit
 def _observe(model, params, probe, dt, n_inner: int, n_outer: int, checkpoint: bool):
-    model = model.with_parameters(**params)
-    state = initial_state(model)
-    frame = lambda m, s: probe(m.bonds.from_state(s.u))
-    _, frames = rollout(model, state, dt, n_inner, n_outer, frame, checkpoint=checkpoint)
-    return jnp.concatenate([frame(model, state)[None], frames])
+    return gradient.frames(model, params, probe, dt, n_inner, n_outer, checkpoint)
 
 
 def observation_times(scene, t_end: float, dt="auto", save_every: float = 10e-6):
@@ -151,7 +147,12 @@ def observe(scene, points, t_end: float, dt="auto", save_every: float = 10e-6, p
 
 def observe_fn(scene, points, t_end: float, dt="auto", save_every: float = 10e-6, checkpoint: bool = True):
     """``f(params) -> (F, P, 2)``: ``observe`` with its set-up done once, for loops that call
-    it many times (``identify``)."""
+    it many times.
+
+    ``f.value_and_grad(params, objective=gradient.total, mode="forward")`` is ``(objective(f(params)),
+    {name: derivative})`` from ``gradient.value_and_grad`` (compiled once per shape and
+    objective; ``objective`` a module-level function of the frames): forward mode costs about
+    1.3 forward runs per parameter, reverse mode (``jax.grad`` of ``f``) about 8 in all."""
     probe = interpolation(scene, points)
     dt, per_save, n_outer = observation_times(scene, t_end, dt, save_every)
     dtype = jnp.asarray(scene.material.c).dtype
@@ -161,7 +162,16 @@ def observe_fn(scene, points, t_end: float, dt="auto", save_every: float = 10e-6
         params = {k: jnp.asarray(v, dtype) for k, v in params.items()}
         return _observe(scene.model, params, probe, dt, per_save, n_outer, checkpoint)
 
+    def value_and_grad(params, objective=gradient.total, mode: str = "forward"):
+        names = tuple(params)
+        theta = jnp.stack([jnp.asarray(params[k], dtype) for k in names])
+        v, g = gradient.value_and_grad(objective, names, scene.model, theta, (), probe, dt, per_save,
+                                       n_outer, mode)
+        return v, {k: g[i] for i, k in enumerate(names)}
+
     f.times = np.arange(n_outer + 1) * per_save * float(dt)
+    f.value_and_grad = value_and_grad
+    f.probe, f.dt, f.per_save, f.n_outer = probe, dt, per_save, n_outer
     return f
 
 
