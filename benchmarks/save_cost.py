@@ -12,7 +12,10 @@ each written to a results file:
 
 Each configuration runs twice in this process and the second (compiled) run is timed.
 
-    python -m benchmarks.save_cost [--sizes 5e-3,1.25e-3,0.5e-3]
+    python -m benchmarks.save_cost [--sizes 5e-3,1.25e-3,0.5e-3] [--saves 48] [--out save_cost.json]
+
+To compare with another checkout, run this script with that checkout's package first on the
+path (``PYTHONPATH=<checkout> python -m benchmarks.save_cost --out <name>.json``).
 """
 
 from __future__ import annotations
@@ -32,7 +35,10 @@ SAVES = 48         # saves of the saving runs
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="5e-3,1.25e-3,0.5e-3", help="horizons, m (m = 4)")
+    parser.add_argument("--saves", type=int, default=SAVES, help="saves of the saving runs")
+    parser.add_argument("--out", default="save_cost.json", help="results file in benchmarks/results, or a path")
     args = parser.parse_args(argv)
+    saves = args.saves
     import pdjax
     import pdjax.driver as driver
 
@@ -41,7 +47,7 @@ def main(argv=None) -> int:
         for horizon in (float(x) for x in args.sizes.split(",")):
             scene = pdjax.sen(horizon=horizon, precision="float32", symmetric=True)
             dt = pdjax.driver.resolve_time_step(scene, "auto")
-            t_end = BLOCK * SAVES * dt
+            t_end = BLOCK * saves * dt
 
             def timed(save_every, snapshot_every, batch):
                 driver.BATCH_FRAMES = batch
@@ -55,19 +61,27 @@ def main(argv=None) -> int:
                 return best
 
             alone = timed(t_end, 1, 64)
-            step = alone / (BLOCK * SAVES)
+            step = alone / (BLOCK * saves)
             row = {"horizon": horizon, "nodes": scene.n_nodes, "bonds": scene.meta["n_bonds"],
                    "step_ms": 1e3 * step}
-            for name, snapshot_every, batch in (("series_batched", SAVES + 1, 64), ("series_per_frame", SAVES + 1, 1),
+            for name, snapshot_every, batch in (("series_batched", saves + 1, 64), ("series_per_frame", saves + 1, 1),
                                                ("snapshot", 1, 64)):
                 wall = timed(BLOCK * dt, snapshot_every, batch)
-                row[f"{name}_steps"] = (wall - alone) / (SAVES - 1) / step
+                row[f"{name}_steps"] = (wall - alone) / (saves - 1) / step
             driver.BATCH_FRAMES = 64
             rows.append(row)
             print(f"eps = {horizon * 1e3:g} mm, {row['nodes']:,} nodes: step {row['step_ms']:.2f} ms; a save costs "
                   f"{row['series_batched_steps']:.2f} steps (series, batched), {row['series_per_frame_steps']:.2f} "
                   f"(series, frame by frame), {row['snapshot_steps']:.2f} (snapshot)", flush=True)
-    path = write_result("save_cost.json", {"machine": machine(), "block": BLOCK, "saves": SAVES, "rows": rows})
+    data = {"machine": machine(), "block": BLOCK, "saves": saves, "pdjax": os.path.dirname(pdjax.__file__),
+            "rows": rows}
+    if os.sep in args.out:
+        import json
+        with open(args.out, "w") as f:
+            json.dump(data, f, indent=1)
+        path = args.out
+    else:
+        path = write_result(args.out, data)
     print(f"wrote {path}")
     return 0
 

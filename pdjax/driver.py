@@ -28,7 +28,7 @@ from .dynamics.cracks import CrackTracker, crack_speed
 from .dynamics.execution import LocalExecution
 from .dynamics.resources import check_run, snapshot_bytes
 from .dynamics.guards import SimulationError, body_size, check_displacement, check_energy
-from .dynamics.timeline import capped_t_end, check_run_times, resolve_time_step, save_blocks
+from .dynamics.timeline import capped_t_end, check_run_times, resolve_time_step, save_blocks, uniform_blocks
 from .io.hdf5 import (CHECKPOINT, MAX_TIPS, SERIES, SNAPSHOTS, FileSnapshots, Result, ResultsWriter, WriterLock,
                       check_writable, read_checkpoint, read_results)
 from .io.xdmf import write_xdmf
@@ -50,7 +50,9 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
         t_end: end time, s (``$PDJAX_T_END_MAX`` caps it, for smoke tests).
         dt: time step, s, or ``"auto"`` (``AUTO_SAFETY`` x the stability limit, a divisor of
             ``save_every``); refused above the stability limit.
-        save_every: interval between saved frames, s (rounded to whole steps; at most ``t_end``).
+        save_every: interval between saved frames, s (at most ``t_end``); where ``dt`` does not
+            divide it, each frame is saved at the step nearest a multiple of it and the series
+            ``t`` holds that step's exact time (``timeline.save_blocks``).
         out: path of the HDF5 results file (``.h5`` or ``.hdf5``), or None.
         snapshot_every: keep the node fields every this many frames.
         fields: the snapshot fields, one or more of ``u``, ``v``, ``damage``, ``softening``,
@@ -102,7 +104,10 @@ def simulate(scene, t_end: float = 560e-6, dt=0.02e-6, save_every: float = 10e-6
     copies = 1 + ((2 if scene.meta.get("symmetric") else 1) if xdmf else 0)
     check_run(n_total, scene.meta["n_bonds"], len(blocks) + 1, n_snapshots, snap * copies, out, allow_large,
               precision=scene.meta.get("precision", "float64"), in_memory=out is None)
-    attrs = {**scene.attrs(), "dt": dt, "t_end": n_total * dt, "save_every": per_save * dt,
+    # dt dividing save_every: the interval of whole steps, as before; otherwise the one asked
+    # for (the frames' own times are in series t)
+    saved_every = per_save * dt if uniform_blocks(blocks) else float(save_every)
+    attrs = {**scene.attrs(), "dt": dt, "t_end": n_total * dt, "save_every": saved_every,
              "snapshot_every": snapshot_every, "fields": ",".join(fields), **execution.attrs}
     path = None if out is None else execution.path(os.fspath(out))
     lock = None if path is None else _claim(path, resume, overwrite)
@@ -185,15 +190,16 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
         e0 = float(result.series["kinetic_energy"][0] + result.series["strain_energy"][0])
         t_wall, step0 = time.perf_counter(), None
 
-        def finish(first, n, k, start, block_xs, batch, series, nodes, snapshot):
-            """Host work of one batch of ``k`` frames: checks, saving, checkpoint, progress."""
+        def finish(first, steps, k, start, block_xs, batch, series, nodes, snapshot):
+            """Host work of one batch of ``k`` frames of ``steps`` steps in all: checks, saving,
+            checkpoint, progress."""
             nonlocal step0
             frames = (execution.unstack(batch) if batch is not None else []) + [(series, nodes)]
             for j, (series_j, nodes_j) in enumerate(frames):
                 if not bool(execution.value(series_j, "finite")):
                     if writer is not None:
-                        writer.file.flush()
-                    where = execution.locate_nonfinite(start, dt_arr, n * k, dt)
+                        writer.flush()
+                    where = execution.locate_nonfinite(start, dt_arr, steps, dt)
                     raise SimulationError(f"the state became NaN/Inf {where}; frames up to "
                                           f"t = {result.series['t'][-1] * 1e6:.4f} us are saved")
                 row = record(series_j, nodes_j, first + j, snapshot and j == k - 1, flush=j == k - 1)
@@ -202,21 +208,23 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
             if writer is not None and checkpoint_every and index % checkpoint_every == 0:
                 writer.checkpoint(execution.gather(block_xs), index)
             if bar is not None:
-                step0 = int(row["step"]) - n * k if step0 is None else step0
+                step0 = int(row["step"]) - steps if step0 is None else step0
                 rate = (int(row["step"]) - step0) / max(time.perf_counter() - t_wall, 1e-9)
                 tip = row.get("crack_tip", row["crack_length"])
                 bar.set_postfix_str(f"{rate:.0f} steps/s, {'tip' if 'crack_tip' in row else 'crack'} "
                                     f"{tip * 1e3:.1f} mm" + (f" on {execution.attrs['devices']} devices"
                                                              if "devices" in execution.attrs else ""))
-                bar.update(n * k * dt * 1e6)
+                bar.update(steps * dt * 1e6)
 
         pending = None
         for first, n, k in batches(blocks, done, snapshot_every, checkpoint_every):
             # a snapshot every snapshot_every frames, and at the end of the run
             start, snapshot = xs, (first + k - 1) % snapshot_every == 0 or first + k - 1 == len(blocks)
+            ns = n if isinstance(n, tuple) else (n,) * k  # the steps of each of the k blocks
+            series_n = ns[0] if len(set(ns[:-1])) == 1 else ns[:-1]
             try:  # k - 1 frames of series in one program, then the batch's last frame
-                ys, batch = execution.advance_series(xs, dt_arr, n, k - 1, fields) if k > 1 else (xs, None)
-                ys, series, nodes = execution.advance(ys, dt_arr, n, snapshot, fields)
+                ys, batch = execution.advance_series(xs, dt_arr, series_n, k - 1, fields) if k > 1 else (xs, None)
+                ys, series, nodes = execution.advance(ys, dt_arr, ns[-1], snapshot, fields)
             except BaseException:  # interrupted: keep the batch already computed
                 if pending is not None:
                     finish(*pending)
@@ -224,7 +232,7 @@ def _run(scene, execution, attrs, dt, n_total, blocks, state, path, lock, fields
             xs = ys
             if pending is not None:
                 finish(*pending)
-            pending = (first, n, k, start, xs, batch, series, nodes, snapshot)
+            pending = (first, sum(ns), k, start, xs, batch, series, nodes, snapshot)
         if pending is not None:
             finish(*pending)
     except BaseException as err:
@@ -247,15 +255,25 @@ def batches(blocks: list, done: int, snapshot_every: int, checkpoint_every: int,
     A batch's frames are all series-only but its last, which is the only one that may be a
     snapshot or checkpoint frame; so a run saving a snapshot every frame steps frame by
     frame, and one saving series often and snapshots seldom computes up to ``cap`` series
-    (default ``BATCH_FRAMES``) series frames per dispatch and writes them with one flush."""
+    (default ``BATCH_FRAMES``) series frames per dispatch and writes them with one flush.
+    Where ``dt`` divides ``save_every`` a batch's blocks have one length (the short last
+    block is a batch of its own); otherwise (frames at the nearest steps: blocks of ``n`` and
+    ``n + 1`` steps) a batch may mix blocks within one step of each other, and ``steps per
+    block`` is then the tuple of its blocks' steps."""
     cap = BATCH_FRAMES if cap is None else cap
+    mixed = not uniform_blocks(blocks)
     out, i = [], done + 1
     while i <= len(blocks):
-        n, k = blocks[i - 1], 1
-        while (k < cap and i + k <= len(blocks) and blocks[i + k - 1] == n
+        lo = hi = blocks[i - 1]
+        k = 1
+        while (k < cap and i + k <= len(blocks)
+               and (blocks[i + k - 1] == lo == hi or
+                    mixed and max(hi, blocks[i + k - 1]) - min(lo, blocks[i + k - 1]) <= 1)
                and (i + k - 1) % snapshot_every and not (checkpoint_every and (i + k - 1) % checkpoint_every == 0)):
+            lo, hi = min(lo, blocks[i + k - 1]), max(hi, blocks[i + k - 1])
             k += 1
-        out.append((i, n, k))
+        ns = tuple(blocks[i - 1:i - 1 + k])
+        out.append((i, ns[0] if lo == hi else ns, k))
         i += k
     return out
 

@@ -173,3 +173,26 @@ def test_paths_and_speed_of_a_growing_branching_band():
     assert sorted(paths) == [0, 1] and len(paths[0][0]) == 5 and len(paths[1][0]) == 2
     speed = crack_speed(np.arange(5) * 1e-5, frames)
     assert np.all(speed > 0) and speed[1] == pytest.approx(1e3, rel=0.05)
+
+
+def test_tracker_answers_a_repeated_zone_as_a_fresh_search_would():
+    """Issue 19, item 1: ``CrackTracker`` skips the search on a frame whose softening zone
+    equals the last frame's; tips, ids and lengths equal a tracker that searches every frame."""
+    from types import SimpleNamespace
+
+    from pdjax.dynamics.cracks import CrackTracker
+    index, x = grid()
+    scene = SimpleNamespace(meta={"h": H, "horizon": EPS, "origin": tuple(x.min(axis=0) - H / 2),
+                                  "seeds": [(10 * MM, 0.0)]}, positions=x)
+    zones = [np.zeros(len(x), bool)] * 2 + [band(x, (10, 0), (30, 0))] * 3 + [y_band(x, reach=10)[0]] * 2 \
+        + [y_band(x, reach=20)[0], band(x, (10, 0), (30, 0)), np.zeros(len(x), bool)]
+    fast, slow = CrackTracker(scene), CrackTracker(scene)
+    searched = []
+    search = fast._search
+    fast._search = lambda soft: searched.append(1) or search(soft)
+    for zone in zones:
+        a, b = fast(zone.copy()), slow._search(zone.copy())
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert a[2] == b[2]
+    assert len(searched) == 6 and fast.next_id == slow.next_id >= 2

@@ -285,6 +285,43 @@ def test_batches_end_at_snapshots_checkpoints_and_block_changes():
     assert batches([4] * 200, 0, 1000, 0, cap=64)[:2] == [(1, 4, 64), (65, 4, 64)]
 
 
+def test_save_blocks_at_the_nearest_steps():
+    """Issue 19, item 1: dt need not divide save_every; frame k is saved at the step
+    nearest k save_every, the last at the end; a dt that divides keeps whole blocks."""
+    from pdjax.driver import batches
+    from pdjax.dynamics.timeline import save_blocks
+    assert save_blocks(10e-6, 0.05e-6, 2e-6) == (200, 40, [40] * 5)
+    assert save_blocks(10.5, 1.0, 2.0) == (10, 2, [2] * 5)
+    assert save_blocks(11.0, 1.0, 2.0) == (11, 2, [2] * 5 + [1])
+    n, per, blocks = save_blocks(10.0, 0.3, 1.0)
+    assert (n, per) == (33, 3) and sum(blocks) == 33
+    assert np.cumsum(blocks).tolist() == [round(k / 0.3) for k in range(1, 10)] + [33]
+    # a batch mixes blocks of n and n + 1 steps (their steps a tuple); it still ends at snapshots
+    assert batches([3, 4, 3, 3, 4, 3], 0, 100, 0) == [(1, (3, 4, 3, 3, 4, 3), 6)]
+    assert batches([3, 4, 3, 3, 4, 3], 0, 3, 0) == [(1, (3, 4, 3), 3), (4, (3, 4, 3), 3)]
+    assert batches([3, 4, 3, 1], 0, 100, 0) == [(1, (3, 4, 3), 3), (4, 1, 1)]
+
+
+def test_dt_not_dividing_save_every_saves_at_nearest_steps_with_their_times(tmp_path, scene):
+    """save_every = 1 us, dt = 0.07 us (14.29 steps per save): frames at steps 14, 29, 43,
+    57 and the end (71), each with its exact time step * dt in the file; batched (one
+    program for blocks of 14 and 15 steps) equal to frame by frame."""
+    kw = dict(t_end=5e-6, dt=0.07e-6, save_every=1e-6, snapshot_every=2, progress=False)
+    batched = pdjax.simulate(scene, out=str(tmp_path / "b.h5"), **kw)
+    single = pdjax.simulate(scene, out=str(tmp_path / "s.h5"), checkpoint_every=1, **kw)
+    steps = [0, 14, 29, 43, 57, 71]
+    back = pdjax.read_results(str(tmp_path / "b.h5"))
+    for res in (batched, back):
+        np.testing.assert_array_equal(res.series["step"], steps)
+        np.testing.assert_array_equal(res.series["t"], np.asarray(steps) * 0.07e-6)
+    np.testing.assert_array_equal(back.snapshots["t"], np.asarray([0, 29, 57, 71]) * 0.07e-6)
+    assert back.attrs["save_every"] == 1e-6 and back.attrs["dt"] == 0.07e-6
+    for k in single.series:
+        if k != "energy_residual":
+            np.testing.assert_array_equal(batched.series[k], single.series[k], err_msg=k)
+    np.testing.assert_array_equal(batched.snapshots["u"], single.snapshots["u"])
+
+
 @pytest.mark.long  # 10-50 s of compiles and runs on 2 cores: run by .ci/run (-m long), not by the default suite
 def test_batched_series_frames_equal_frame_by_frame(tmp_path, scene):
     """Series saved often and snapshots seldom: up to 64 series frames run in one compiled

@@ -1,6 +1,7 @@
 """Crack tips, lengths, paths and speeds from the softening zone of saved frames.
 
-Host-side post-processing (numpy and scipy only), run once per saved frame.  The softening
+Host-side post-processing (numpy and scipy only), run once per saved frame (``CrackTracker``
+answers a frame whose zone equals the last frame's without searching again).  The softening
 zone ``SZ(t)`` (a boolean node field, see :mod:`pdjax.dynamics.diagnostics`) shows cracks as
 bands a few cells thick; a band starts at a pre-crack tip (a *seed*) and may branch.
 
@@ -294,6 +295,7 @@ class CrackTracker:
         if meta.get("symmetric"):  # a seed on the mirror line roots the upper half's crack
             self.seeds = tuple((x, max(y, meta["mirror_y"] + 0.5 * self.h)) for x, y in self.seeds)
         self.previous, self.ids, self.next_id = np.zeros((0, 2)), np.zeros(0, np.int64), 0
+        self._last = None  # (softening, the answer) of the last frame
 
     def resume(self, tips, ids) -> None:
         """Continue the ids of saved frames ``tips (F, K, 2)``, ``ids (F, K)`` (NaN / -1 padded)."""
@@ -302,9 +304,23 @@ class CrackTracker:
             keep = ids[-1] >= 0
             self.previous, self.ids = np.asarray(tips)[-1][keep], ids[-1][keep]
             self.next_id = int(ids.max()) + 1
+        self._last = None
 
     def __call__(self, softening):
-        """``(tips (K, 2), ids (K,), length of the longest crack)`` for a node mask, m."""
+        """``(tips (K, 2), ids (K,), length of the longest crack)`` for a node mask, m.
+
+        A zone equal to the last frame's gives the last frame's answer without searching
+        again: the same tips, and ``track_tips`` would give each tip its own id back (tips
+        of one frame are at least ``2 horizon`` apart, each at distance 0 from itself).
+        Before a crack starts, that is every frame."""
+        softening = np.asarray(softening, dtype=bool)
+        if self._last is not None and np.array_equal(softening, self._last[0]):
+            return self._last[1]
+        answer = self._search(softening)
+        self._last = (softening.copy(), answer)
+        return answer
+
+    def _search(self, softening):
         found = None
         if softening.any():
             found = crack_tips(self.index, self.positions, softening, self.h, self.horizon, self.seeds)

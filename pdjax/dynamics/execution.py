@@ -58,13 +58,14 @@ class Execution(abc.ABC):
     def advance(self, xs, dt, n_steps: int, snapshot: bool, fields: tuple):
         """``n_steps`` steps, then the frame: ``(xs, series, nodes)``."""
 
-    def advance_series(self, xs, dt, n_steps: int, n_frames: int, fields: tuple):
-        """``n_frames`` blocks of ``n_steps`` steps, a frame without snapshot after each:
-        ``(xs, frames)``, ``frames`` opaque until ``unstack``.  This default dispatches one
-        block at a time; an execution may compile them into one program."""
+    def advance_series(self, xs, dt, n_steps, n_frames: int, fields: tuple):
+        """``n_frames`` blocks of ``n_steps`` steps (an int, or a tuple of each block's steps:
+        frames at the nearest steps, ``timeline.save_blocks``), a frame without snapshot
+        after each: ``(xs, frames)``, ``frames`` opaque until ``unstack``.  This default
+        dispatches one block at a time; an execution may compile them into one program."""
         frames = []
-        for _ in range(n_frames):
-            xs, series, nodes = self.advance(xs, dt, n_steps, False, fields)
+        for n in (n_steps if isinstance(n_steps, tuple) else (n_steps,) * n_frames):
+            xs, series, nodes = self.advance(xs, dt, n, False, fields)
             frames.append((series, nodes))
         return xs, frames
 
@@ -110,7 +111,10 @@ class LocalExecution(Execution):
         return xs, series, nodes
 
     def advance_series(self, xs, dt, n_steps, n_frames, fields):
-        """One compiled program for all ``n_frames`` blocks, the frames stacked on the device."""
+        """One compiled program for all ``n_frames`` blocks, the frames stacked on the device
+        (blocks of several lengths: their steps an argument, so one program per batch size)."""
+        if isinstance(n_steps, tuple):
+            return _advance_series_counts(self.model, xs, dt, jnp.asarray(n_steps, jnp.int32))
         return _advance_series(self.model, xs, dt, n_steps, n_frames)
 
     def unstack(self, frames):
@@ -139,6 +143,18 @@ def _advance(model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
 def _advance_series(model, state, dt, n_steps: int, n_frames: int):
     frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, False, ())
     return rollout(model, state, dt, n_steps, n_frames, frame)
+
+
+@eqx.filter_jit
+def _advance_series_counts(model, state, dt, counts):
+    """``_advance_series`` with ``counts[i]`` steps before frame ``i``."""
+    frame = lambda s: diagnostics.frame(model, s, dt, False, ())
+
+    def block(s, n):
+        s = jax.lax.fori_loop(0, n, lambda _, x: step(model, x, dt), s)
+        return s, frame(s)
+
+    return jax.lax.scan(block, state, counts)
 
 
 #: The frame of the initial state, one compiled program (not one per operation).

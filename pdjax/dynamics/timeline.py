@@ -1,7 +1,8 @@
 """A run's time axis: the time step, the end time and the save blocks.
 
 The explicit scheme advances in blocks of ``save_every / dt`` steps, one frame saved after
-each block (the last block may be shorter).  Everything here is checked on the host before
+each block (the last block may be shorter); where ``dt`` does not divide ``save_every`` a
+frame is saved at the step nearest each multiple of ``save_every`` (``save_blocks``).  Everything here is checked on the host before
 anything is compiled.
 """
 
@@ -62,11 +63,29 @@ def resolve_time_step(scene, dt, save_every: float | None = None, safety: float 
 
 
 def save_blocks(t_end: float, dt: float, save_every: float) -> tuple[int, int, list[int]]:
-    """``(steps in all, steps per save, the steps of each block)`` of a run to ``t_end``."""
+    """``(steps in all, steps per save, the steps of each block)`` of a run to ``t_end``.
+
+    Frame ``k`` is saved at the step nearest ``k save_every`` (``round(k save_every / dt)``,
+    at least one step after the frame before), the last at the end of the run; its time in
+    the file is that step's exact time, ``step dt``.  Where ``dt`` divides ``save_every``
+    every block has ``save_every / dt`` steps (the last may be shorter); otherwise the
+    blocks differ by one step (``dt = 0.3, save_every = 1``: 3, 4, 3, ...: frames at
+    0.9, 2.1, 3.0, ...).  ``steps per save`` is ``round(save_every / dt)``."""
     n_total = int(round(t_end / dt))
-    per_save = max(1, int(round(save_every / dt)))
-    blocks = [per_save] * (n_total // per_save) + ([n_total % per_save] if n_total % per_save else [])
-    return n_total, per_save, blocks
+    ratio = max(1.0, save_every / dt)
+    per_save = max(1, int(round(ratio)))
+    if abs(ratio - per_save) <= 1e-9 * ratio:  # dt divides save_every
+        blocks = [per_save] * (n_total // per_save) + ([n_total % per_save] if n_total % per_save else [])
+        return n_total, per_save, blocks
+    saved = np.round(np.arange(1, int(n_total / ratio) + 2) * ratio).astype(np.int64)
+    saved = saved[saved < n_total].tolist() + [n_total]
+    return n_total, per_save, np.diff([0] + saved).astype(int).tolist()
+
+
+def uniform_blocks(blocks: list) -> bool:
+    """Whether every block but the last has the same number of steps (``dt`` divides
+    ``save_every``)."""
+    return len(set(blocks[:-1])) <= 1 and (len(blocks) < 2 or blocks[-1] <= blocks[0])
 
 
 def check_run_times(t_end: float, save_every: float) -> None:

@@ -10,7 +10,8 @@ Layout (also in the README)::
                          resumed parts)
     /mesh/positions      (N, 2) float64, m
     /mesh/volumes        (N,)   float64, m^2
-    /series/<name>       (F,)   one value per save: t (s), step, kinetic_energy,
+    /series/<name>       (F,)   one value per save: t (s: the exact time, step x dt, of the
+                         step nearest each multiple of save_every), step, kinetic_energy,
                          strain_energy, fracture_energy, external_work, energy_residual
                          (J/m), failed_bonds, softened_nodes, crack_length (m, the longest
                          crack's path length), crack_speed (m/s), the probes'
@@ -362,6 +363,8 @@ class ResultsWriter:
                     if value is not None:
                         group.create_dataset(name, data=np.asarray(value))
                 group.create_dataset("frame", data=-1)
+        self._pending = []  # series rows held until the next flush
+        self._datasets = {name: self.series[name] for name in self.series}
         self.file.swmr_mode = True
 
     @staticmethod
@@ -375,26 +378,48 @@ class ResultsWriter:
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = value
 
+    @staticmethod
+    def _extend(ds, values):
+        n = ds.shape[0]
+        ds.resize(n + len(values), axis=0)
+        ds[n:] = np.asarray(values) if not isinstance(values, np.ndarray) else values
+
     def append(self, row: dict, snapshot: dict | None = None, tips=None, tip_ids=None, flush: bool = True) -> None:
         """One frame: ``row`` of series values, an optional ``snapshot`` of node fields, the
         crack ``tips`` ``(MAX_TIPS, 2)`` (NaN-padded) and their ids (-1-padded).  ``flush``
-        makes it visible to readers (and safe from a kill) now; the driver flushes once per
-        batch of series frames."""
-        for name in self.series:
-            if name not in ("crack_tips", "crack_tip_ids"):
-                self._append(self.series[name], row[name])
-        self._append(self.series["crack_tips"], np.full((MAX_TIPS, 2), np.nan) if tips is None else tips)
-        self._append(self.series["crack_tip_ids"], np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids)
+        writes the series held since the last flush (one resize and one write per dataset
+        for the lot) and makes them visible to readers (and safe from a kill) now; without
+        it the series row is held in memory until the next ``flush``, ``checkpoint`` or
+        ``close``.  The driver flushes once per batch of series frames.  A snapshot is
+        written at once."""
+        self._pending.append((row, np.full((MAX_TIPS, 2), np.nan) if tips is None else tips,
+                              np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids))
         if snapshot is not None:
             self._append(self.snaps["t"], row["t"])
             for name in self.snaps:
                 if name != "t":
                     self._append(self.snaps[name], snapshot[name])
         if flush:
-            self.file.flush()
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the series rows held by ``append(..., flush=False)`` and flush the file."""
+        if self._pending:
+            rows, tips, ids = zip(*self._pending)
+            self._pending = []
+            for name, ds in self._datasets.items():
+                if name == "crack_tips":
+                    self._extend(ds, np.stack(tips))
+                elif name == "crack_tip_ids":
+                    self._extend(ds, np.stack(ids))
+                else:
+                    self._extend(ds, np.array([row[name] for row in rows]))
+        self.file.flush()
 
     def checkpoint(self, state, frame: int) -> None:
-        """Store the stepper state (overwriting the previous checkpoint)."""
+        """Store the stepper state (overwriting the previous checkpoint), after the series
+        held (``flush``)."""
+        self.flush()
         group = self.file["checkpoint"]
         for name in CHECKPOINT:
             value = getattr(state, name)
@@ -412,6 +437,7 @@ class ResultsWriter:
             return
         try:
             if self.file.id.valid:
+                self.flush()
                 self.file.close()
             with h5py.File(self.path, "a", libver=LIBVER, locking=False) as f:
                 f.attrs["status"] = status
