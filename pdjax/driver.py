@@ -3,10 +3,13 @@ closes it, whatever executes the steps (``dynamics.execution``: one device, or a
 mesh with ``devices=N``).
 
 The jitted unit is one save interval: ``save_every / dt`` steps in a ``lax.scan`` followed
-by the reduced frame.  The host loop around it shows progress, streams frames to the HDF5
-file and checks each frame (``dynamics.guards``).  The next block is dispatched before the
-host saves the last one (JAX runs it asynchronously), so writing a frame does not stall
-the stepping.
+by the reduced frame (where ``dt`` does not divide ``save_every``, the steps to the step
+nearest the next multiple of it: ``timeline.save_blocks``), and a batch of series-only
+frames runs in one program (``batches``).  The host loop around it shows progress, streams
+frames to the HDF5 file (one write per dataset per batch) and checks each frame
+(``dynamics.guards``).  The next batch is dispatched before the host saves the last one
+(JAX runs it asynchronously), so the host's work on a frame (the checks, the crack tracker,
+the writes) runs beside the stepping rather than stalling it.
 
 Nothing is lost: everything is checked before anything is compiled or any file is touched;
 a results file is held by one writer at a time (``io.hdf5.WriterLock``); an existing file is
