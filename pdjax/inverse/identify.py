@@ -65,8 +65,8 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
 
     Args:
         scene: the ``Scene`` (its other constants are held).
-        points: ``(P, 2)`` observation points, m.
-        observed: ``(F, P, 2)`` observed displacements at ``t = 0, save_every, ...``, m.
+        points: ``(P, d)`` observation points, m.
+        observed: ``(F, P, d)`` observed displacements at ``t = 0, save_every, ...``, m.
         params: names of the constants to fit (of ``c``, ``beta``, ``rho``, ``f0``, load names).
         start: starting values by name (default: the scene's).
         steps: most L-BFGS iterations.
@@ -83,8 +83,9 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
         An ``Identification``.
     """
     observed = jnp.asarray(observed)
-    if observed.ndim != 3 or observed.shape[2] != 2:
-        raise ValueError(f"observed must be (F, P, 2), got shape {observed.shape}")
+    d = len(scene.meta["origin"])
+    if observed.ndim != 3 or observed.shape[2] != d:
+        raise ValueError(f"observed must be (F, P, {d}), got shape {observed.shape}")
     if t_end is None:
         t_end = (observed.shape[0] - 1) * save_every
     fn = observe_fn(scene, points, t_end, dt, save_every)

@@ -7,9 +7,10 @@ function of ``params``, with ``jax.checkpoint`` on each block of steps between s
 that reverse mode stores one state per saved frame and recomputes the steps of a block.
 
 Points may lie anywhere in the body.  The displacement there is the bilinear interpolation of
-the four grid nodes around it (nodes sit at cell centres); corners that hold no node (a hole)
-are dropped and the other weights renormalised; in a mirrored scene a corner below the
-mirror line is the mirror image of its upper node, ``(u1, -u2)``.  Across a crack the
+the four grid nodes around it (trilinear, of eight, in 3-D; nodes sit at cell centres);
+corners that hold no node (a hole) are dropped and the other weights renormalised; in a
+mirrored scene a corner below the mirror line is the mirror image of its upper node,
+``(u1, -u2[, u3])``.  Across a crack the
 interpolation mixes both faces, as a camera's subset would.
 
 With failure on, the irreversible bond mask is a step function of the constants.  The
@@ -20,6 +21,8 @@ the set of broken bonds does not).  It is exact with failure off.
 
 from __future__ import annotations
 
+import functools
+import itertools
 
 import equinox as eqx
 import jax
@@ -35,12 +38,12 @@ PARAMETERS = ("c", "beta", "rho", "f0")
 
 
 class Interpolation(eqx.Module):
-    """Bilinear interpolation of node displacements at ``P`` points.
+    """Bilinear (trilinear in 3-D) interpolation of node displacements at ``P`` points.
 
     Attributes:
-        index: ``(P, 4)`` int32 node numbers of the corners.
-        weight: ``(P, 4)`` bilinear weights (zero for a missing corner, renormalised).
-        sign: ``(P, 4, 2)`` 1, or ``(1, -1)`` for a mirrored corner.
+        index: ``(P, 2^d)`` int32 node numbers of the corners.
+        weight: ``(P, 2^d)`` weights (zero for a missing corner, renormalised).
+        sign: ``(P, 2^d, d)`` 1, or -1 on ``u2`` of a mirrored corner.
     """
 
     index: jnp.ndarray
@@ -48,46 +51,45 @@ class Interpolation(eqx.Module):
     sign: jnp.ndarray
 
     def __call__(self, u_nodes):
-        """``(P, 2)`` values at the points from ``(N, 2)`` node values."""
-        corners = u_nodes[self.index] * self.sign  # (P, 4, 2)
+        """``(P, d)`` values at the points from ``(N, d)`` node values."""
+        corners = u_nodes[self.index] * self.sign  # (P, 2^d, d)
         return jnp.sum(self.weight[..., None] * corners, axis=1)
 
 
 def interpolation(scene, points) -> Interpolation:
-    """The ``Interpolation`` of a scene's node field at ``points`` ``(P, 2)`` (m)."""
-    points = np.atleast_2d(np.asarray(points, float))
-    if points.ndim != 2 or points.shape[1] != 2 or not np.all(np.isfinite(points)):
-        raise ValueError(f"points must be a finite (P, 2) array in m, got shape {points.shape}")
+    """The ``Interpolation`` of a scene's node field at ``points`` ``(P, d)`` (m)."""
     meta = scene.meta
+    d = len(meta["origin"])
+    points = np.atleast_2d(np.asarray(points, float))
+    if points.ndim != 2 or points.shape[1] != d or not np.all(np.isfinite(points)):
+        raise ValueError(f"points must be a finite (P, {d}) array in m, got shape {points.shape}")
     h = meta["h"]
-    x0, y0 = meta["origin"]
-    nx, ny = meta["grid_shape"]
-    width, height = nx * h, ny * h
-    outside = ((points[:, 0] < x0) | (points[:, 0] > x0 + width) | (points[:, 1] < y0) |
-               (points[:, 1] > y0 + height))
+    origin = np.asarray(meta["origin"], float)
+    shape = np.asarray(meta["grid_shape"])
+    top = origin + shape * h
+    outside = np.any((points < origin) | (points > top), axis=1)
     if outside.any():
-        raise ValueError(f"points {points[outside].tolist()} lie outside the body "
-                         f"[{x0:g}, {x0 + width:g}] x [{y0:g}, {y0 + height:g}] m")
-    ij = cell_index(scene.positions, h, (x0, y0))
-    node = -np.ones((nx, ny), int)
-    node[ij[:, 0], ij[:, 1]] = np.arange(len(ij))
+        box = " x ".join(f"[{a:g}, {b:g}]" for a, b in zip(origin, top))
+        raise ValueError(f"points {points[outside].tolist()} lie outside the body {box} m")
+    ij = cell_index(scene.positions, h, origin)
+    node = -np.ones(tuple(shape), int)
+    node[tuple(ij.T)] = np.arange(len(ij))
     mirrored = bool(meta.get("symmetric"))
-    fx = np.clip((points[:, 0] - x0) / h - 0.5, 0.0, nx - 1.0)
-    fy = np.clip((points[:, 1] - y0) / h - 0.5, 0.0, ny - 1.0)
-    i0 = np.minimum(np.floor(fx).astype(int), nx - 2)
-    j0 = np.minimum(np.floor(fy).astype(int), ny - 2)
-    tx, ty = fx - i0, fy - j0
-    index = np.zeros((len(points), 4), int)
-    weight = np.zeros((len(points), 4))
-    sign = np.ones((len(points), 4, 2))
-    for k, (di, dj) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
-        i, j = i0 + di, j0 + dj
-        w = (tx if di else 1 - tx) * (ty if dj else 1 - ty)
+    f = [np.clip((points[:, a] - origin[a]) / h - 0.5, 0.0, shape[a] - 1.0) for a in range(d)]
+    lower = [np.minimum(np.floor(f[a]).astype(int), shape[a] - 2) for a in range(d)]
+    frac = [f[a] - lower[a] for a in range(d)]
+    corners = [c[::-1] for c in itertools.product((0, 1), repeat=d)]  # x1 fastest: (0, 0), (1, 0), ...
+    index = np.zeros((len(points), len(corners)), int)
+    weight = np.zeros((len(points), len(corners)))
+    sign = np.ones((len(points), len(corners), d))
+    for k, corner in enumerate(corners):
+        at = [lower[a] + corner[a] for a in range(d)]
+        w = functools.reduce(lambda x, y: x * y, [frac[a] if corner[a] else 1 - frac[a] for a in range(d)])
         if mirrored:
-            below = j < ny // 2
-            j = np.where(below, ny - 1 - j, j)
+            below = at[1] < shape[1] // 2
+            at[1] = np.where(below, shape[1] - 1 - at[1], at[1])
             sign[below, k, 1] = -1.0
-        n = node[i, j]
+        n = node[tuple(at)]
         index[:, k] = np.maximum(n, 0)
         weight[:, k] = np.where(n >= 0, w, 0.0)
     total = weight.sum(1)
@@ -121,7 +123,7 @@ def observe(scene, points, t_end: float, dt="auto", save_every: float = 10e-6, p
 
     Args:
         scene: a ``Scene``.
-        points: ``(P, 2)`` points of the body, m (interpolated; module docstring).
+        points: ``(P, d)`` points of the body, m (interpolated; module docstring).
         t_end: end time, s (rounded to whole saves; ``$PDJAX_T_END_MAX`` caps it, as in
             ``simulate``).
         dt: time step, s, or ``"auto"`` (as ``simulate``; fixed from the scene's constants,
