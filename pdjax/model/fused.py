@@ -21,6 +21,7 @@ over the stencil's offsets and the state's components, so one code serves 2-D an
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from .layout import PackedMask
@@ -47,6 +48,14 @@ def _offset_constants(bonds, material):
     return out
 
 
+#: The most ``(component, offset)`` force terms one loop fusion holds (2-D at m = 4 has 48).
+#: Past about that, XLA's CPU backend emits the fusion's loop as scalar code (no SIMD): in
+#: 3-D at m = 3 (46 offsets, 138 terms) the single fusion ran 4x slower per term than in 2-D
+#: (``benchmarks/kernel3d.py``).  A 3-D layout with more terms runs its offsets in groups of
+#: at most this many terms, one fusion per group (``_grouped_force``).
+MAX_FUSED_TERMS = 48
+
+
 def fused_force(u, bonds, material, alive=None, k: float | None = None, breakable=None):
     """``L(u)`` in the state shape, N/m^3, for a ``StencilBonds`` layout (2-D or 3-D,
     mirrored or not).
@@ -55,40 +64,73 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     bond), read as it is.  With ``k``, also applies irreversible failure
     in the same pass, exactly as ``energy.surviving_bonds`` (``alive &= |S| <= k S_c``, bonds
     outside ``breakable`` exempt) before the force, and returns ``(force, alive)`` with
-    ``alive`` in the form it was given."""
+    ``alive`` in the form it was given.
+
+    2-D layouts compile to one loop fusion for the force, whatever m (their programs are
+    those of pdjax before 3-D).  A 3-D layout with more than ``MAX_FUSED_TERMS`` terms sums
+    its offsets in groups (the same operations in the same order per group, the failure
+    bits in their own fusion)."""
     packed = isinstance(alive, PackedMask)
     on_at = _mask_views(bonds, bonds.valid if alive is None else alive)
     fixed_at = None if k is None or breakable is None else _mask_views(bonds, breakable)
     ue = bonds.extend(u)
     at = bonds.padded_views(ue)
-    f = [jnp.zeros_like(ue[c]) for c in range(bonds.dim)]
-    survivors = []
+    zeros = [jnp.zeros_like(ue[c]) for c in range(bonds.dim)]
     share = bonds.share if bonds.ghost_rows else None
     here = (0,) * bonds.dim
-    for b, (d, a, cf) in enumerate(_offset_constants(bonds, material)):
-        back = tuple(-x for x in d)
-        ahead, behind = at(*d), at(*back)
-        z_out = project(ahead, ue, a)  # the bond p -> p + d
-        z_in = project(ue, behind, a)  # the bond p - d -> p
-        on_out, on_in = on_at(b, here), on_at(b, back)
-        if k is not None:
-            keep_out, keep_in = material.surviving_z(z_out, k), material.surviving_z(z_in, k)
-            if fixed_at is not None:  # bonds outside ``breakable`` survive any strain
-                keep_out, keep_in = keep_out | ~fixed_at(b, here), keep_in | ~fixed_at(b, back)
-            on_out, on_in = on_out & keep_out, on_in & keep_in
-            survivors.append(on_out)
-        t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
-        t_in = jnp.where(on_in, material.well_slope(z_in), 0.0)
-        if share is not None:
-            t_out = t_out * share[b]
-            t_in = t_in * bonds.share_behind(b)
-        net = t_out - t_in
-        f = [fc + c * net for fc, c in zip(f, cf)]
-    force = bonds.fold(jnp.stack(f))
+    constants = _offset_constants(bonds, material)
+
+    def accumulate(f, offsets):
+        """``f`` plus the terms of ``offsets`` (indices into ``constants``), and their
+        surviving bonds ``p -> p + d`` (with ``k``)."""
+        survivors = []
+        for b in offsets:
+            d, a, cf = constants[b]
+            back = tuple(-x for x in d)
+            ahead, behind = at(*d), at(*back)
+            z_out = project(ahead, ue, a)  # the bond p -> p + d
+            z_in = project(ue, behind, a)  # the bond p - d -> p
+            on_out, on_in = on_at(b, here), on_at(b, back)
+            if k is not None:
+                keep_out, keep_in = material.surviving_z(z_out, k), material.surviving_z(z_in, k)
+                if fixed_at is not None:  # bonds outside ``breakable`` survive any strain
+                    keep_out, keep_in = keep_out | ~fixed_at(b, here), keep_in | ~fixed_at(b, back)
+                on_out, on_in = on_out & keep_out, on_in & keep_in
+                survivors.append(on_out)
+            t_out = jnp.where(on_out, material.well_slope(z_out), 0.0)
+            t_in = jnp.where(on_in, material.well_slope(z_in), 0.0)
+            if share is not None:
+                t_out = t_out * share[b]
+                t_in = t_in * bonds.share_behind(b)
+            net = t_out - t_in
+            f = [fc + c * net for fc, c in zip(f, cf)]
+        return f, survivors
+
+    B = len(constants)
+    if bonds.dim == 2 or bonds.dim * B <= MAX_FUSED_TERMS:
+        f, survivors = accumulate(zeros, range(B))
+        force = bonds.fold(jnp.stack(f))
+    else:
+        force = bonds.fold(_grouped_force(accumulate, B, bonds.dim, jnp.stack(zeros)))
+        survivors = [] if k is None else accumulate(zeros, range(B))[1]  # the force is dead code here
     if k is None:
         return force
     survivors = jnp.stack(survivors)
     return force, (bonds.pack(survivors) if packed else survivors)
+
+
+def _grouped_force(accumulate, n_offsets, dim, zeros):
+    """The force summed over offsets in groups of at most ``MAX_FUSED_TERMS`` terms, a group
+    per iteration of a ``lax.scan`` whose body switches on the group (XLA fuses each branch
+    on its own; the optimization barrier would not keep them apart, the CPU pipeline drops
+    it before fusion).  Each branch returns the stacked force, so its terms fuse into the
+    stack: returned per component, the exp shared by three components is not duplicated
+    into three consumers and the branch falls apart into one fusion per offset."""
+    size = max(1, MAX_FUSED_TERMS // dim)
+    groups = [range(i, min(n_offsets, i + size)) for i in range(0, n_offsets, size)]
+    branches = [lambda f, g=g: jnp.stack(accumulate([f[c] for c in range(dim)], g)[0]) for g in groups]
+    return jax.lax.scan(lambda f, i: (jax.lax.switch(i, branches, f), None), zeros,
+                        jnp.arange(len(groups)))[0]
 
 
 def _rows_views(bonds, mask):
