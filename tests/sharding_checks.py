@@ -2,7 +2,8 @@
 JSON for ``tests/test_sharding.py`` (which runs this file in a subprocess: the device count
 is fixed when JAX starts, and the test process has started it with one device).
 
-Usage: ``python tests/sharding_checks.py TMPDIR``.
+Usage: ``python tests/sharding_checks.py TMPDIR [CHECK,...]`` (default: the 2-D SEN checks;
+``run3d_checks``, the 3-D deck, only when named).
 """
 
 import json
@@ -62,7 +63,7 @@ def halo_alive_mismatch(plan, sharded_alive, global_alive):
             g = s * plan.nb - plan.R + e
             if not 0 <= g < plan.nx:
                 continue
-            for b, (dx, _) in enumerate(plan.global_model.bonds.offsets):
+            for b, (dx, *_) in enumerate(plan.global_model.bonds.offsets):
                 if 0 <= e + dx < span and 0 <= g + dx < plan.nx:
                     mine, owner = ext[b, s * span + e], glob[b, g]
                     bad += int(np.sum(mine != owner))
@@ -158,6 +159,70 @@ def run_checks(out, tmp):
         out[f"{name}_status"] = back.attrs["status"]
 
 
+def plate3d_text():
+    """A 3-D deck (``test_scenes3d.PLATE``: a box with a sphere hole, a planar pre-crack and
+    face tractions, failure on) made to break bonds within 20 steps: Gc 100x lower, tractions
+    15x higher; 26 columns (padded to 4 x 7 on 4 devices, a halo of 2)."""
+    from test_scenes3d import PLATE
+
+    text = (PLATE.replace("width = 0.024", "width = 0.026").replace("Gc = 500.0", "Gc = 5.0")
+            .replace("2.0e6", "3.0e7"))
+    head, _ = text.split("[run]")
+    return head + "[run]\nt_end = 4.0e-6\ndt = 2.0e-7\nsave_every = 1.0e-6\n"
+
+
+def run3d_checks(out, tmp):
+    """The 3-D deck on 4 devices, from the command line (``pdjax run DECK --devices 4``),
+    against the one-device run; the sharded force of the deck and of its mirrored half
+    (ghost rows in 3-D) against the global kernel."""
+    from pdjax.cli import main
+    from pdjax.scenes.deck import parse_deck, read_deck
+
+    text = plate3d_text()
+    deck = f"{tmp}/plate3d.toml"
+    with open(deck, "w") as f:
+        f.write(text)
+    scene = pdjax.build(read_deck(deck))
+    run = read_deck(deck).run
+    kw = dict(t_end=run.t_end, dt=run.dt, save_every=run.save_every, progress=False)
+    whole = pdjax.simulate(scene, out=f"{tmp}/whole3d.h5", **kw)
+    rc = main(["run", deck, "--devices", "4", "--out", f"{tmp}/sharded3d.h5", "--quiet", "--no-xdmf"])
+    out["run3d_cli_rc"] = rc
+    sharded = pdjax.read_results(f"{tmp}/sharded3d.h5")
+    out["run3d_devices"] = int(sharded.attrs["devices"])
+    out["run3d_failed_bonds"] = int(whole.series["failed_bonds"][-1])
+    out["run3d_nodes"] = int(scene.n_nodes)
+    out["run3d_u_scale"] = float(np.max(np.abs(whole.snapshots["u"])))
+    np.testing.assert_array_equal(sharded.positions, whole.positions)
+    out["run3d_u"] = rel(sharded.snapshots["u"], whole.snapshots["u"])
+    out["run3d_v"] = rel(sharded.snapshots["v"], whole.snapshots["v"])
+    out["run3d_damage"] = rel(sharded.snapshots["damage"], whole.snapshots["damage"])
+    names = ("kinetic_energy", "strain_energy", "fracture_energy", "external_work", "failed_bonds",
+             "softened_nodes", "mouth_u1", "mouth_u2", "mouth_u3")
+    out["run3d_series"] = max(rel(sharded.series[k], whole.series[k]) for k in names)
+    out["run3d_failed_equal"] = bool(np.array_equal(sharded.snapshots["failed"], whole.snapshots["failed"]))
+    out["run3d_failed_bonds_equal"] = bool(np.array_equal(sharded.series["failed_bonds"],
+                                                          whole.series["failed_bonds"]))
+    # the sharded run's final state, gathered into its checkpoint (the command line's
+    # checkpoint_every is the deck's snapshot_every), against the one-device state
+    state, frame = pdjax.io.hdf5.read_checkpoint(f"{tmp}/sharded3d.h5")
+    out["run3d_checkpoint_frame"] = frame
+    out["run3d_state_u"] = rel(state["u"], whole.state.u)
+    words = jax.tree_util.tree_leaves(whole.state.alive)
+    out["run3d_alive_equal"] = len(words) == 1 and bool(np.array_equal(state["alive"], np.asarray(words[0])))
+
+    rng = np.random.default_rng(1)
+    mirrored = parse_deck(text + "\n[symmetry]\nmirror_y = 0.0\n")
+    for name, model, n in (("full", scene.model, 4), ("half", pdjax.build(mirrored).model, 2)):
+        u = rng.normal(size=model.bonds.state_shape) * 1e-5
+        alive = np.asarray(model.bonds.valid) & (rng.random(model.bonds.valid.shape) > 0.2)
+        ref = np.asarray(model.internal_force(jnp.asarray(u), jnp.asarray(alive)))
+        plan = parallel.ShardPlan(model, n)
+        f = parallel.force(plan, plan.put(plan.blocks(u), STATE), plan.put(plan.halo_blocks(alive), STATE))
+        out[f"force3d_{name}"] = rel(plan.crop(np.asarray(f)), ref)
+        out[f"force3d_{name}_ghost_rows"] = int(model.bonds.ghost_rows)
+
+
 def gradient_check(out):
     """d(sum of the final u^2)/d(c, beta) through 20 steps with failure on (no frame in the
     loop: the reverse pass is what is compared, and it compiles faster without one)."""
@@ -208,10 +273,10 @@ if __name__ == "__main__":
     import time
     results = {}
     checks = (force_checks, hlo_check, device_error, gradient_check, run_checks)
-    if len(sys.argv) > 2:
-        checks = [c for c in checks if c.__name__ in sys.argv[2].split(",")]
+    if len(sys.argv) > 2:  # named checks, run3d_checks among them (not run by default)
+        checks = [c for c in checks + (run3d_checks,) if c.__name__ in sys.argv[2].split(",")]
     for check in checks:
         t0 = time.perf_counter()
-        check(results, *([sys.argv[1]] if check is run_checks else []))
+        check(results, *([sys.argv[1]] if check in (run_checks, run3d_checks) else []))
         results[f"seconds_{check.__name__}"] = round(time.perf_counter() - t0, 1)
     print("RESULTS " + json.dumps(results))

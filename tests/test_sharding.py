@@ -9,6 +9,8 @@ enough that 432 bonds fail within 100 us (a run at eps = 2.5 mm would take minut
 The two subprocesses run side by side (the fixture starts the 2-process run first).
 The tests on their measurements are marked ``long`` (about 3 minutes of compiles on 2 CPU
 cores: ``pytest -m long``, run by ``.ci/run``); the in-process checks at the end are not.
+A third subprocess (``sharding_checks.py TMP run3d_checks``, also ``long``: 2.5 to 7 minutes)
+runs a 3-D deck with failure by ``pdjax run DECK --devices 4`` against the one-device run.
 """
 
 import json
@@ -17,6 +19,7 @@ import socket
 import subprocess
 import sys
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -141,6 +144,34 @@ def test_two_processes_each_with_two_devices(measured):
     assert np.all(np.isnan(joined.series["crack_length"]))  # not produced across processes (run.py)
 
 
+@pytest.fixture(scope="module")
+def measured3d(tmp_path_factory):
+    """``sharding_checks.run3d_checks`` in a subprocess (4 CPU devices, float64)."""
+    tmp = tmp_path_factory.mktemp("sharding3d")
+    proc = subprocess.run([sys.executable, os.path.join(HERE, "sharding_checks.py"), str(tmp), "run3d_checks"],
+                          capture_output=True, text=True, timeout=1200, cwd=HERE)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULTS ")][-1]
+    return json.loads(line[len("RESULTS "):])
+
+
+@pytest.mark.long  # a subprocess: the 3-D kernel compiled for one device and for four (minutes)
+def test_sharded_3d_deck_run_equals_unsharded(measured3d):
+    """``pdjax run plate3d.toml --devices 4`` (a box with a sphere hole, a planar pre-crack and
+    face tractions, failure on; 26 columns padded to 4 x 7, a halo of 2) equals the one-device
+    run; the sharded 3-D force, also of the mirrored half (ghost rows), equals the kernel's."""
+    m = measured3d
+    assert m["run3d_cli_rc"] == 0 and m["run3d_devices"] == 4
+    assert m["run3d_failed_bonds"] > 1000  # failure is exercised
+    for key in ("run3d_u", "run3d_v", "run3d_damage", "run3d_series", "run3d_state_u"):
+        assert m[key] <= TOL_RUN, (key, m[key])
+    assert m["run3d_failed_equal"] and m["run3d_failed_bonds_equal"] and m["run3d_alive_equal"]
+    assert m["run3d_checkpoint_frame"] == 4
+    assert m["force3d_half_ghost_rows"] > 0
+    for key in ("force3d_full", "force3d_half"):
+        assert m[key] <= TOL_FORCE, (key, m[key])
+
+
 def test_block_layouts_round_trip(scene):
     plan = parallel.ShardPlan(scene.model, 1)
     alive = np.asarray(scene.model.bonds.valid)
@@ -149,6 +180,33 @@ def test_block_layouts_round_trip(scene):
     assert not ext[:, :plan.R].any()  # beyond the grid: no bond
     np.testing.assert_array_equal(plan.unhalo(ext), alive)
     assert plan.local_nodes(0, plan.nx).tolist() == list(range(scene.n_nodes))
+
+
+def test_block_layouts_of_a_3d_grid():
+    """The 3-D deck's grid (24 x 18 x 12, m = 3: a halo of 2) on one device: the state shape, the
+    extended blocks' round trip, the node ids of a range of x1 columns (a contiguous range:
+    nodes are numbered with x1 slowest) and a node field picked from own blocks."""
+    from pdjax.parallel.execution import ShardExecution
+    from pdjax.scenes.deck import parse_deck
+    from test_scenes3d import PLATE
+
+    scene = pdjax.build(parse_deck(PLATE))
+    bonds = scene.model.bonds
+    plan = parallel.ShardPlan(scene.model, 1)
+    assert plan.state_shape == (3, 24, 18, 12) == bonds.state_shape
+    alive = np.asarray(bonds.valid)
+    ext = plan.halo_blocks(alive)
+    assert plan.R == 2 and ext.shape == (alive.shape[0], 24 + 2 * 2) + alive.shape[2:]
+    assert not ext[:, :2].any() and not ext[:, -2:].any()  # beyond the grid: no bond
+    np.testing.assert_array_equal(plan.unhalo(ext), alive)
+    ids = plan.local_nodes(6, 6)
+    np.testing.assert_array_equal(ids, np.arange(ids[0], ids[-1] + 1))
+    assert set(np.asarray(bonds.index)[0][ids]) == set(range(6, 12))
+    execution = ShardExecution(scene, 1)
+    np.testing.assert_array_equal(execution.positions, scene.positions)
+    field = np.random.default_rng(0).random(plan.state_shape[1:]).astype(np.float32)
+    picked = execution.node_field({"f": plan.put(plan.blocks(field, 0), parallel.domain.NODES)}, "f")
+    np.testing.assert_array_equal(picked, np.asarray(bonds.node_values(jnp.asarray(field))))
 
 
 def test_sharding_needs_the_stencil_layout(padded_scene):

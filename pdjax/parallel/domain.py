@@ -1,17 +1,18 @@
 """The decomposed domain: blocks of grid columns, their halos, and the per-shard model.
 
-The grid is split along ``x1`` (the column index ``i``, axis 1 of the ``(2, nx, ny)`` state
-and of the ``(B, nx, ny)`` bond arrays) into ``n`` blocks of ``nb = ceil(nx / n)`` columns;
-a grid that does not divide is padded with inactive columns (no bond, no load, at rest).
-Why columns and not rows:
+The grid is split along ``x1`` (the column index ``i``, axis 1 of the ``(d, nx, ny[, nz])``
+state and of the ``(B, nx, ny[, nz])`` bond arrays) into ``n`` blocks of ``nb = ceil(nx / n)``
+columns (in 3-D a column is an ``ny x nz`` plane of nodes); a grid that does not divide is
+padded with inactive columns (no bond, no load, at rest).  Nothing below depends on ``d``:
+halos, blocks and partition specs act on axis 1 alone.  Why columns and not rows:
 
 * the mirror ghost rows (``StencilBonds.extend`` / ``fold``) act within each column, so every
   shard keeps them locally and the fused kernel runs unchanged, ghost rows included;
 * ``x1`` is the leading grid axis: a block and its halo are contiguous memory;
-* nodes are numbered column by column, so a block's nodes are one contiguous range of node
-  ids: a process's slice of the node arrays is a plain slice.
+* nodes are numbered column by column (``x1`` slowest, also in 3-D), so a block's nodes are
+  one contiguous range of node ids: a process's slice of the node arrays is a plain slice.
 
-The cost is the halo's length: ``ny`` cells instead of ``nx`` (the SEN's mirrored half has
+The cost is the halo's length: ``ny`` (``ny nz``) cells instead of ``nx`` (the SEN's mirrored half has
 ``nx = 160``, ``ny = 240`` at eps = 2.5 mm), i.e. 1.5x the bytes of a row split here.
 
 Each shard holds its block's state and the bond-shaped arrays of its *extended* block, the
@@ -25,7 +26,7 @@ zero there and may be wrongly marked; they only ever act on halo nodes, whose fo
 discarded.
 
 Global layouts (the arrays passed into ``shard_map``): own blocks are the padded grid
-``(.., n nb, ..)`` split evenly; extended blocks are concatenated, ``(B, n (nb + 2R), ny)``;
+``(.., n nb, ..)`` split evenly; extended blocks are concatenated, ``(B, n (nb + 2R), ny[, nz])``;
 the per-shard partial sums of external work and power are ``(n,)``.
 """
 
@@ -47,7 +48,8 @@ from ..model.stencil import StencilBonds
 from . import devices as _devices
 
 AXIS = "x"
-#: Partition specs: own-block state arrays, own-block node fields, replicated.
+#: Partition specs: own-block state arrays, own-block node fields, replicated (the trailing
+#: grid axes, one or two, are not split: a spec shorter than the array leaves them whole).
 STATE = P(None, AXIS, None)
 NODES = P(AXIS, None)
 REPLICATED = P()
@@ -147,6 +149,9 @@ class ShardPlan:
                              f"halo of {self.R}; use at most {self.nx // self.R} devices for this grid")
         self.ny_state = bonds.ny - bonds.ghost_rows
         self.G = bonds.ghost_rows
+        self.dim = bonds.dim
+        #: the sharded state arrays' global shape, ``(d, n nb, ny[, nz])`` (own blocks, padded)
+        self.state_shape = (bonds.state_shape[0], self.n * self.nb) + tuple(bonds.state_shape[2:])
         self.global_model = model
         self.index = np.asarray(bonds.index)
         self.model = self._shard_model(model)

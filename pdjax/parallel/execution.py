@@ -57,7 +57,8 @@ class ShardExecution(Execution):
         if self.multi:
             self.attrs.update(processes=jax.process_count(), part=jax.process_index(), node_start=int(ids[0]),
                               node_stop=int(ids[-1]) + 1)
-        self.cols, self.rows = plan.index[0][ids] - self.c0, plan.index[1][ids]
+        # the own-block grid indices (i - c0, j[, k]) of this process's nodes
+        self.cols, self.rest = plan.index[0][ids] - self.c0, tuple(plan.index[1:, ids])
 
     def path(self, out):
         return part_path(out, jax.process_index()) if self.multi else out
@@ -79,4 +80,4 @@ class ShardExecution(Execution):
 
     def node_field(self, nodes, name):
         start, data = self.plan.local_columns(nodes[name], 0)
-        return data[self.cols + self.c0 - start, self.rows]
+        return data[(self.cols + self.c0 - start,) + self.rest]

@@ -79,7 +79,7 @@ def initial_state(plan: ShardPlan, model=None, compensated: bool | None = None) 
     """Rest (or the scene's initial velocity) at ``t = 0``, sharded; as ``stepper.initial_state``."""
     model = plan.model if model is None else model
     dtype = jnp.asarray(plan.global_model.material.c).dtype
-    shape = (2, plan.padded, plan.ny_state)
+    shape = plan.state_shape
     zeros = plan.put(jnp.zeros(shape, dtype), STATE)
     v = model.initial_velocity if model.initial_velocity is not None else zeros
     alive = model.initial_alive()
@@ -132,7 +132,7 @@ class _Static:
 
     def __init__(self, plan: ShardPlan):
         self.plan = plan
-        self.key = (plan.mesh, plan.n, plan.nb, plan.R, plan.nx, plan.ny_state)
+        self.key = (plan.mesh, plan.n, plan.nb, plan.R, plan.state_shape)
 
     def __hash__(self):
         return hash(self.key)
