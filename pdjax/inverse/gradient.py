@@ -10,11 +10,14 @@ compiled program instead of tracing a fresh closure (``TRACES`` counts the trace
 Two modes:
 
 ``"forward"`` (default): one ``jax.jvp`` of the whole run per parameter, the parameters one
-after another in a ``lax.map``.  A JVP of the fused step stays one pass over the grid and
-stores nothing per step, so it costs about 1.3 forward runs (float64, measured on the SEN
-plate; ``benchmarks/inverse.py``), and the memory is the forward run's.  Its cost grows with
-the number of parameters: about ``1.3 n`` forward runs for ``n`` of them.  (A ``vmap`` over
-the tangents instead, ``jax.jacfwd``, broke the step's fusion and cost 4.3 runs for two.)
+after another in a ``lax.map``.  It stores nothing per step, so the memory is the forward
+run's; the cost grows with the number of parameters.  Measured on the SEN plate at eps = 5 mm
+(float64, the shared 2-core VM; ``benchmarks/README.md``): one JVP costs 1.5 to 2.5 forward
+runs, two parameters 4.7 to 5.9.  A JVP is not the forward run's one pass: each bond's
+``exp(-z^2)`` feeds both the force and its tangent, and XLA's CPU fusion writes every
+offset's intermediates to memory rather than duplicate the ``exp`` (88 grid-sized fusions per
+step of the JVP).  (A ``vmap`` over the tangents, ``jax.jacfwd``, measured no cheaper; nor
+did a ``custom_jvp`` that ran the tangent as a second pass behind ``optimization_barrier``.)
 
 ``"reverse"``: ``jax.value_and_grad`` through the run with ``jax.checkpoint`` on each block
 between saves (``observe``'s form): the cost does not grow with the number of parameters, but

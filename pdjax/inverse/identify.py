@@ -6,7 +6,9 @@ observations' largest magnitude: the direction is optax's ``scale_by_lbfgs``, th
 backtracking (Armijo) line search run on the host, so that each trial is one call of the
 already compiled run (``optax.lbfgs``'s zoom line search compiles the whole run into its
 own loop, which on this problem exhausted 24 GB while compiling).  Each iteration costs one
-forward run with its reverse pass, plus one forward run per trial step.  The fitted
+value and gradient (``gradient.value_and_grad``: by default one JVP of the run per fitted
+constant), plus one forward run per trial step; both programs are compiled once per shape
+and serve every later fit of the same shapes.  The fitted
 ``(c, beta)`` are turned into the lattice's ``E`` and ``Gc`` by the virtual tests of the
 calibration (``calibration.virtual_tests.measure``), so the answer is in the material's own
 terms.
@@ -76,7 +78,7 @@ def identify(scene, points, observed, params=("c", "beta"), start=None, steps: i
         rtol: stop when the loss changes by less than this fraction.
         progress: a callable ``(iteration, loss, params)`` called after each iteration.
         mode: how the gradient is taken, ``"forward"`` (one JVP of the run per fitted
-            constant, about 1.3 forward runs each) or ``"reverse"`` (about 8 forward runs
+            constant, about 2 to 3 forward runs each) or ``"reverse"`` (about 8 forward runs
             whatever their number; ``gradient``'s docstring).
 
     Returns:

@@ -152,7 +152,7 @@ def observe_fn(scene, points, t_end: float, dt="auto", save_every: float = 10e-6
     ``f.value_and_grad(params, objective=gradient.total, mode="forward")`` is ``(objective(f(params)),
     {name: derivative})`` from ``gradient.value_and_grad`` (compiled once per shape and
     objective; ``objective`` a module-level function of the frames): forward mode costs about
-    1.3 forward runs per parameter, reverse mode (``jax.grad`` of ``f``) about 8 in all."""
+    2 to 3 forward runs per parameter, reverse mode (``jax.grad`` of ``f``) about 8 in all."""
     probe = interpolation(scene, points)
     dt, per_save, n_outer = observation_times(scene, t_end, dt, save_every)
     dtype = jnp.asarray(scene.material.c).dtype
