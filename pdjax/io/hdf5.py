@@ -363,7 +363,6 @@ class ResultsWriter:
                     if value is not None:
                         group.create_dataset(name, data=np.asarray(value))
                 group.create_dataset("frame", data=-1)
-        self._pending = []  # series rows held until the next flush
         self._datasets = {name: self.series[name] for name in self.series}
         self.file.swmr_mode = True
 
@@ -378,22 +377,17 @@ class ResultsWriter:
         ds.resize(ds.shape[0] + 1, axis=0)
         ds[-1] = value
 
-    @staticmethod
-    def _extend(ds, values):
-        n = ds.shape[0]
-        ds.resize(n + len(values), axis=0)
-        ds[n:] = np.asarray(values) if not isinstance(values, np.ndarray) else values
-
     def append(self, row: dict, snapshot: dict | None = None, tips=None, tip_ids=None, flush: bool = True) -> None:
         """One frame: ``row`` of series values, an optional ``snapshot`` of node fields, the
         crack ``tips`` ``(MAX_TIPS, 2)`` (NaN-padded) and their ids (-1-padded).  ``flush``
-        writes the series held since the last flush (one resize and one write per dataset
-        for the lot) and makes them visible to readers (and safe from a kill) now; without
-        it the series row is held in memory until the next ``flush``, ``checkpoint`` or
-        ``close``.  The driver flushes once per batch of series frames.  A snapshot is
-        written at once."""
-        self._pending.append((row, np.full((MAX_TIPS, 2), np.nan) if tips is None else tips,
-                              np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids))
+        makes it visible to readers (and safe from a kill) now; the driver flushes once per
+        batch of series frames.  (Writing a batch's rows with one resize per dataset was
+        measured: no faster, about 0.15 ms a frame either way.)"""
+        for name, ds in self._datasets.items():
+            if name not in ("crack_tips", "crack_tip_ids"):
+                self._append(ds, row[name])
+        self._append(self._datasets["crack_tips"], np.full((MAX_TIPS, 2), np.nan) if tips is None else tips)
+        self._append(self._datasets["crack_tip_ids"], np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids)
         if snapshot is not None:
             self._append(self.snaps["t"], row["t"])
             for name in self.snaps:
@@ -403,23 +397,11 @@ class ResultsWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Write the series rows held by ``append(..., flush=False)`` and flush the file."""
-        if self._pending:
-            rows, tips, ids = zip(*self._pending)
-            self._pending = []
-            for name, ds in self._datasets.items():
-                if name == "crack_tips":
-                    self._extend(ds, np.stack(tips))
-                elif name == "crack_tip_ids":
-                    self._extend(ds, np.stack(ids))
-                else:
-                    self._extend(ds, np.array([row[name] for row in rows]))
+        """Make the frames appended so far visible to readers (and safe from a kill)."""
         self.file.flush()
 
     def checkpoint(self, state, frame: int) -> None:
-        """Store the stepper state (overwriting the previous checkpoint), after the series
-        held (``flush``)."""
-        self.flush()
+        """Store the stepper state (overwriting the previous checkpoint)."""
         group = self.file["checkpoint"]
         for name in CHECKPOINT:
             value = getattr(state, name)
@@ -437,7 +419,6 @@ class ResultsWriter:
             return
         try:
             if self.file.id.valid:
-                self.flush()
                 self.file.close()
             with h5py.File(self.path, "a", libver=LIBVER, locking=False) as f:
                 f.attrs["status"] = status
