@@ -8,11 +8,15 @@ each written to a results file:
   ``BLOCK`` steps and a snapshot only at its end, in steps; with the series frames batched
   (``driver.BATCH_FRAMES`` frames per compiled program, one flush per batch) and frame by
   frame (``BATCH_FRAMES = 1``, the dispatch of pdjax 0.3);
-* ``snapshot``: the same with a snapshot (u, v, damage, softening, failed) at every save.
+* ``snapshot``: the same with a snapshot (u, v, damage, softening, failed) at every save;
+* the same three in CPU time (``*_cpu_steps``: the process's user + system time, all its
+  threads, in CPU time per step), which other jobs on a shared machine disturb less than
+  the wall time.
 
-Each configuration runs twice in this process and the second (compiled) run is timed.
+Each configuration runs once to compile, then ``--repeats`` times (default 1); the fastest
+timed run counts (on a shared machine, the least disturbed).
 
-    python -m benchmarks.save_cost [--sizes 5e-3,1.25e-3,0.5e-3] [--saves 48] [--out save_cost.json]
+    python -m benchmarks.save_cost [--sizes 5e-3,1.25e-3,0.5e-3] [--saves 48] [--repeats 1] [--out save_cost.json]
 
 To compare with another checkout, run this script with that checkout's package first on the
 path (``PYTHONPATH=<checkout> python -m benchmarks.save_cost --out <name>.json``).
@@ -36,6 +40,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default="5e-3,1.25e-3,0.5e-3", help="horizons, m (m = 4)")
     parser.add_argument("--saves", type=int, default=SAVES, help="saves of the saving runs")
+    parser.add_argument("--repeats", type=int, default=1, help="timed runs of each configuration (the fastest counts)")
     parser.add_argument("--out", default="save_cost.json", help="results file in benchmarks/results, or a path")
     args = parser.parse_args(argv)
     saves = args.saves
@@ -51,29 +56,34 @@ def main(argv=None) -> int:
 
             def timed(save_every, snapshot_every, batch):
                 driver.BATCH_FRAMES = batch
-                best = None
-                for attempt in range(2):
+                best, cpu = float("inf"), float("inf")
+                for attempt in range(1 + args.repeats):  # the first compiles
                     out = os.path.join(tmp, f"r{attempt}.h5")
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     pdjax.simulate(scene, t_end=t_end, dt=dt, save_every=save_every, out=out, overwrite=True,
                                    snapshot_every=snapshot_every, progress=False, xdmf=False)
-                    best = time.perf_counter() - t0
-                return best
+                    if attempt:
+                        best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+                return best, cpu
 
-            alone = timed(t_end, 1, 64)
-            step = alone / (BLOCK * saves)
+            alone, alone_cpu = timed(t_end, 1, 64)
+            step, step_cpu = alone / (BLOCK * saves), alone_cpu / (BLOCK * saves)
             row = {"horizon": horizon, "nodes": scene.n_nodes, "bonds": scene.meta["n_bonds"],
-                   "step_ms": 1e3 * step}
+                   "step_ms": 1e3 * step, "step_cpu_ms": 1e3 * step_cpu}
             for name, snapshot_every, batch in (("series_batched", saves + 1, 64), ("series_per_frame", saves + 1, 1),
                                                ("snapshot", 1, 64)):
-                wall = timed(BLOCK * dt, snapshot_every, batch)
+                wall, cpu = timed(BLOCK * dt, snapshot_every, batch)
                 row[f"{name}_steps"] = (wall - alone) / (saves - 1) / step
+                row[f"{name}_cpu_steps"] = (cpu - alone_cpu) / (saves - 1) / step_cpu
             driver.BATCH_FRAMES = 64
             rows.append(row)
             print(f"eps = {horizon * 1e3:g} mm, {row['nodes']:,} nodes: step {row['step_ms']:.2f} ms; a save costs "
                   f"{row['series_batched_steps']:.2f} steps (series, batched), {row['series_per_frame_steps']:.2f} "
-                  f"(series, frame by frame), {row['snapshot_steps']:.2f} (snapshot)", flush=True)
-    data = {"machine": machine(), "block": BLOCK, "saves": saves, "pdjax": os.path.dirname(pdjax.__file__),
+                  f"(series, frame by frame), {row['snapshot_steps']:.2f} (snapshot); in CPU time (all threads) "
+                  f"{row['series_batched_cpu_steps']:.2f}, {row['series_per_frame_cpu_steps']:.2f}, "
+                  f"{row['snapshot_cpu_steps']:.2f} steps of {row['step_cpu_ms']:.2f} CPU ms", flush=True)
+    data = {"machine": machine(), "block": BLOCK, "saves": saves, "repeats": args.repeats,
+            "pdjax": os.path.dirname(pdjax.__file__),
             "rows": rows}
     if os.sep in args.out:
         import json
