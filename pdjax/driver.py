@@ -6,7 +6,7 @@ The jitted unit is one save interval: ``save_every / dt`` steps in a ``lax.scan`
 by the reduced frame (where ``dt`` does not divide ``save_every``, the steps to the step
 nearest the next multiple of it: ``timeline.save_blocks``), and a batch of series-only
 frames runs in one program (``batches``).  The host loop around it shows progress, streams
-frames to the HDF5 file (one write per dataset per batch) and checks each frame
+frames to the HDF5 file (flushed once per batch) and checks each frame
 (``dynamics.guards``).  The next batch is dispatched before the host saves the last one
 (JAX runs it asynchronously), so the host's work on a frame (the checks, the crack tracker,
 the writes) runs beside the stepping rather than stalling it.
