@@ -283,8 +283,9 @@ def test_sen_notches():
     assert not np.any((x[:, 0] - (0.025 - eps)) ** 2 + x[:, 1] ** 2 < eps**2)
     assert np.any((x[:, 0] > 0.025 - eps) & (x[:, 0] < 0.025) & (np.abs(x[:, 1]) < eps))  # corners kept
     from pdjax.scenes.sen import sen_spec
+    from pdjax.scenes.spec import spec_tree
     spec = sen_spec(horizon=0.01)
-    assert dataclasses.asdict(spec)["body"]["precracks"][0] == {"start": (0.0, 0.0), "end": (0.025, 0.0)}
+    assert spec_tree(spec)["body"]["precracks"][0] == {"start": (0.0, 0.0), "end": (0.025, 0.0)}
 
 
 def test_elastic_compression_is_the_quadratic_below_zero_and_fails_in_tension_only(rng):

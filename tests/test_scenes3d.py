@@ -112,6 +112,7 @@ def test_face_layer_and_traction_resultant():
     assert scene.volumes[0] == pytest.approx(H**3, rel=1e-12)
 
 
+@pytest.mark.long  # two 3-D compiles and runs, 80 s alone on 2 cores (the kernel-level mirror test in test_dim3 stays)
 def test_mirrored_3d_run_equals_the_full_body():
     """``mirror_y = 0``: the integrated upper half equals the whole body on its nodes (20 steps,
     float64, failure on)."""

@@ -29,7 +29,7 @@ from ..model.material import Material, paper_constants
 from ..model.precision import require_x64
 from ..model.stencil import stencil_bonds
 from .scene import Scene
-from .spec import FACES, Region, SceneSpec
+from .spec import FACES, Region, SceneSpec, spec_tree
 
 
 AXIS = {"x": 0, "y": 1, "z": 2}
@@ -406,7 +406,7 @@ def build(spec: SceneSpec, allow_large: bool = False) -> Scene:
             "grid_shape": tuple(grid.shape), "n_nodes": len(positions), "symmetric": mirror,
             "mirror_y": float(spec.symmetry.mirror_y) if mirror else float("nan"),
             "n_bonds": bonds.n_bonds, "pdjax_version": __version__, "seeds": seeds,
-            "fields": tuple(spec.run.fields), "spec": json.dumps(dataclasses.asdict(spec))}
+            "fields": tuple(spec.run.fields), "spec": json.dumps(spec_tree(spec))}
     if spec.dim == 3:
         meta.update(dim=3, depth=float(b.depth))
     return Scene(model, positions, meta)

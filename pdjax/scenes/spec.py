@@ -11,6 +11,7 @@ key.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Optional, Union
@@ -441,3 +442,26 @@ class SceneSpec:
         for i, probe in enumerate(self.probes):
             if probe.at is not None and len(probe.at) != d:
                 raise ValueError(f"probes.{i}.at: expected {d} coordinates in a {d}-D deck, got {list(probe.at)!r}")
+
+
+def spec_tree(spec: SceneSpec) -> dict:
+    """The spec as plain data (what results files store as JSON, ``deck.spec_from_tree`` reads
+    back).  A 2-D spec leaves out the keys only 3-D uses while they are unset (``dim``, a
+    region's ``z``, ``face`` and ``axis``, the body's ``depth``, a pre-crack's ``vertices``),
+    so its tree is the one pdjax wrote before 3-D."""
+    tree = dataclasses.asdict(spec)
+    if spec.dim != 2:
+        return tree
+
+    def prune(node):
+        if isinstance(node, dict):
+            drop = ("z", "face", "axis") if "shape" in node else ("vertices",) if "start" in node else ()
+            return {k: prune(v) for k, v in node.items() if not (k in drop and v is None)}
+        if isinstance(node, (list, tuple)):
+            return type(node)(prune(v) for v in node)
+        return node
+    tree = prune(tree)
+    tree.pop("dim")
+    if tree["body"]["depth"] is None:
+        tree["body"].pop("depth")
+    return tree
