@@ -41,13 +41,18 @@ def force_checks(out):
     padded to 4 x 8) and on 1 (a one-shard mesh: zero halos, no exchange)."""
     rng = np.random.default_rng(0)
     for name, symmetric, n in (("half", True, 3), ("full", False, 4), ("one", False, 1)):
-        model = pdjax.sen(symmetric=symmetric, **SCENE).model
-        u = rng.normal(size=model.bonds.state_shape) * 1e-5
-        alive = np.asarray(model.bonds.valid) & (rng.random(model.bonds.valid.shape) > 0.2)
-        ref = np.asarray(model.internal_force(jnp.asarray(u), jnp.asarray(alive)))
-        plan = parallel.ShardPlan(model, n)
-        f = parallel.force(plan, plan.put(plan.blocks(u), STATE), plan.put(plan.halo_blocks(alive), STATE))
-        out[f"force_{name}"] = rel(plan.crop(np.asarray(f)), ref)
+        out[f"force_{name}"] = sharded_force_error(pdjax.sen(symmetric=symmetric, **SCENE).model, n, rng)
+
+
+def sharded_force_error(model, n, rng):
+    """The sharded force on ``n`` devices against the whole model's, for a random ``u`` and
+    a random 80% of the bonds alive (relative difference)."""
+    u = rng.normal(size=model.bonds.state_shape) * 1e-5
+    alive = np.asarray(model.bonds.valid) & (rng.random(model.bonds.valid.shape) > 0.2)
+    ref = np.asarray(model.internal_force(jnp.asarray(u), jnp.asarray(alive)))
+    plan = parallel.ShardPlan(model, n)
+    f = parallel.force(plan, plan.put(plan.blocks(u), STATE), plan.put(plan.halo_blocks(alive), STATE))
+    return rel(plan.crop(np.asarray(f)), ref)
 
 
 def halo_alive_mismatch(plan, sharded_alive, global_alive):
@@ -214,12 +219,7 @@ def run3d_checks(out, tmp):
     rng = np.random.default_rng(1)
     mirrored = parse_deck(text + "\n[symmetry]\nmirror_y = 0.0\n")
     for name, model, n in (("full", scene.model, 4), ("half", pdjax.build(mirrored).model, 2)):
-        u = rng.normal(size=model.bonds.state_shape) * 1e-5
-        alive = np.asarray(model.bonds.valid) & (rng.random(model.bonds.valid.shape) > 0.2)
-        ref = np.asarray(model.internal_force(jnp.asarray(u), jnp.asarray(alive)))
-        plan = parallel.ShardPlan(model, n)
-        f = parallel.force(plan, plan.put(plan.blocks(u), STATE), plan.put(plan.halo_blocks(alive), STATE))
-        out[f"force3d_{name}"] = rel(plan.crop(np.asarray(f)), ref)
+        out[f"force3d_{name}"] = sharded_force_error(model, n, rng)
         out[f"force3d_{name}_ghost_rows"] = int(model.bonds.ghost_rows)
 
 

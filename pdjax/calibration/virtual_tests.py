@@ -184,19 +184,14 @@ def stiffness_on(material: Material, arrays: dict):
 
 def elastic_moduli_on(material: Material, arrays: dict) -> dict:
     """``elastic_moduli`` on the stencil ``arrays``."""
-    if _dim(arrays) == 3:
-        C11, C12, C44 = stiffness_on(material, arrays)
-        mu = (C11 - C12 + 3.0 * C44) / 5.0
-        lam = (C11 + 4.0 * C12 - 2.0 * C44) / 5.0
-        return {"C11": C11, "C12": C12, "C44": C44, "mu": mu, "lambda": lam,
-                "E": mu * (3.0 * lam + 2.0 * mu) / (lam + mu), "nu": lam / (2.0 * (lam + mu)),
-                "zener": 2.0 * C44 / (C11 - C12)}
-    C11, C12, C66 = stiffness_on(material, arrays)
-    mu = (C11 - C12 + 2.0 * C66) / 4.0
-    lam = (C11 + 3.0 * C12 - 2.0 * C66) / 4.0
-    return {"C11": C11, "C12": C12, "C66": C66, "mu": mu, "lambda": lam,
+    C11, C12, shear = stiffness_on(material, arrays)
+    if _dim(arrays) == 3:  # cubic: shear is C44
+        name, mu, lam = "C44", (C11 - C12 + 3.0 * shear) / 5.0, (C11 + 4.0 * C12 - 2.0 * shear) / 5.0
+    else:  # square: shear is C66
+        name, mu, lam = "C66", (C11 - C12 + 2.0 * shear) / 4.0, (C11 + 3.0 * C12 - 2.0 * shear) / 4.0
+    return {"C11": C11, "C12": C12, name: shear, "mu": mu, "lambda": lam,
             "E": mu * (3.0 * lam + 2.0 * mu) / (lam + mu), "nu": lam / (2.0 * (lam + mu)),
-            "zener": 2.0 * C66 / (C11 - C12)}
+            "zener": 2.0 * shear / (C11 - C12)}
 
 
 def elastic_moduli(material: Material, m: float, dim: int = 2) -> dict:
