@@ -78,6 +78,25 @@ def test_fused_force_equals_grad_force(failure, rng):
     assert float(jnp.max(jnp.abs(fast - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))
 
 
+def test_grouped_fused_force_at_large_m_equals_grad_force(rng):
+    """At m = 6 (54 offsets, 108 terms > ``MAX_FUSED_TERMS``) the kernel sums its offsets in
+    groups: the force is still ``-grad PD / V`` and the failure bits are the generic ones."""
+    from pdjax.model import energy
+    from pdjax.model.fused import MAX_FUSED_TERMS
+    scene = small_sen(m=6, failure=True)
+    b, mat = scene.model.bonds, scene.material
+    assert 2 * len(b.offsets) > MAX_FUSED_TERMS
+    u = b.to_state(rng.normal(size=(scene.n_nodes, 2)) * 2e-4)
+    ref = internal_force(u, b, mat)
+    assert float(jnp.max(jnp.abs(fused_force(u, b, mat) - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))
+    alive = energy.surviving_bonds(b.bond_strain(u), b, mat, b.valid, 1.5)
+    assert int((b.valid & ~alive).sum()) > 0
+    f, packed = fused_force(u, b, mat, b.pack(b.valid), k=1.5)
+    np.testing.assert_array_equal(np.asarray(b.unpack(packed)), np.asarray(alive))
+    ref = internal_force(u, b, mat, alive)
+    assert float(jnp.max(jnp.abs(f - ref))) <= 1e-10 * float(jnp.max(jnp.abs(ref)))
+
+
 def test_rigid_motions_give_zero_force(scene, rng):
     x = scene.positions
     scale = np.abs(scene.force(rng.normal(size=x.shape) * 1e-6)).max()

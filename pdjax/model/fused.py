@@ -48,11 +48,13 @@ def _offset_constants(bonds, material):
     return out
 
 
-#: The most ``(component, offset)`` force terms one loop fusion holds (2-D at m = 4 has 48).
+#: The most ``(component, offset)`` force terms one loop fusion holds (2-D at m = 4 has 44).
 #: Past about that, XLA's CPU backend emits the fusion's loop as scalar code (no SIMD): in
 #: 3-D at m = 3 (46 offsets, 138 terms) the single fusion ran 4x slower per term than in 2-D
-#: (``benchmarks/kernel3d.py``).  A 3-D layout with more terms runs its offsets in groups of
-#: at most this many terms, one fusion per group (``_grouped_force``).
+#: (``benchmarks/kernel3d.py``), and 2-D at m = 6 (54 offsets, 108 terms) 4x slower than in
+#: groups (``benchmarks/fusion_groups.py``).  A layout with more terms runs its offsets in
+#: groups of at most this many terms, one fusion per group (``_grouped_force``).  Read when
+#: a program is traced: a larger value keeps one fusion.
 MAX_FUSED_TERMS = 48
 
 
@@ -66,10 +68,10 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
     outside ``breakable`` exempt) before the force, and returns ``(force, alive)`` with
     ``alive`` in the form it was given.
 
-    2-D layouts compile to one loop fusion for the force, whatever m (their programs are
-    those of pdjax before 3-D).  A 3-D layout with more than ``MAX_FUSED_TERMS`` terms sums
-    its offsets in groups (the same operations in the same order per group, the failure
-    bits in their own fusion)."""
+    A layout with at most ``MAX_FUSED_TERMS`` terms (2-D up to m = 4: the programs of pdjax
+    before 3-D) compiles to one loop fusion for the force; one with more (2-D from m = 4.5,
+    3-D from m = 2.5) sums its offsets in groups (the same operations in the same order per
+    group, the failure bits in their own fusion)."""
     packed = isinstance(alive, PackedMask)
     on_at = _mask_views(bonds, bonds.valid if alive is None else alive)
     fixed_at = None if k is None or breakable is None else _mask_views(bonds, breakable)
@@ -107,7 +109,7 @@ def fused_force(u, bonds, material, alive=None, k: float | None = None, breakabl
         return f, survivors
 
     B = len(constants)
-    if bonds.dim == 2 or bonds.dim * B <= MAX_FUSED_TERMS:
+    if bonds.dim * B <= MAX_FUSED_TERMS:
         f, survivors = accumulate(zeros, range(B))
         force = bonds.fold(jnp.stack(f))
     else:
