@@ -15,7 +15,7 @@ def crossing_time(t, v, level):
     return t[i - 1] + (level - v[i - 1]) / (v[i] - v[i - 1]) * (t[i] - t[i - 1])
 
 
-@pytest.mark.long  # the deck as written: 34,560 nodes, 200 steps (about 2 min alone on 2 cores)
+@pytest.mark.long  # the deck as written: 34,560 nodes, 200 steps (34 s alone on 2 cores, cold)
 def test_wave_3d_front_runs_at_the_p_wave_speed():
     """The piston's front passes the two axis probes 30 mm apart at the P-wave speed of the
     bond-based nu = 1/4, ``sqrt(E (1 - nu) / (rho (1 + nu) (1 - 2 nu))) = sqrt(1.2 E / rho)``
