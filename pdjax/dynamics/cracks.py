@@ -200,10 +200,10 @@ def crack_tips(index, positions, softening, h: float, horizon: float, seeds=(), 
     return CrackTips(pos[found], dist[found], comp[found], nodes[found])
 
 
-def _xy(tips, dim: int | None = None) -> np.ndarray:
+def _xy(tips) -> np.ndarray:
     """Tip positions ``(K, d)`` of a ``CrackTips`` or an array (``d`` its last axis)."""
     tips = np.asarray(getattr(tips, "tips", tips), dtype=float)
-    return tips.reshape(-1, dim or (tips.shape[-1] if tips.ndim > 1 else 2))
+    return tips.reshape(-1, tips.shape[-1] if tips.ndim > 1 else 2)
 
 
 def track_tips(previous_tips, tips, max_jump: float, previous_ids=None, next_id: int | None = None

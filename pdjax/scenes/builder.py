@@ -114,35 +114,18 @@ def _region_mask_3d(region: Region, points: np.ndarray, spec: SceneSpec) -> np.n
 
 def _bounds(region: Region):
     """The region's bounding box ``(lo, hi)`` per axis, or None (an edge or face layer)."""
-    if region.shape == "box":
-        return tuple(zip(*(getattr(region, a) for a in ("x", "y", "z"))))
-    if region.shape == "sphere":
-        c = np.asarray(region.center, float)
-        return tuple(c - region.radius), tuple(c + region.radius)
-    if region.shape == "cylinder":
+    if region.shape in ("rectangle", "box"):
+        return tuple(zip(*(getattr(region, a) for a in ("x", "y", "z")[:region.dim])))
+    if region.shape in ("disc", "sphere", "cylinder"):
         c = np.asarray(region.center, float)
         lo, hi = c - region.radius, c + region.radius
-        a = AXIS[region.axis]
-        lo[a], hi[a] = -np.inf, np.inf
-        span = getattr(region, region.axis)
-        if span is not None:
-            lo[a], hi[a] = span
+        if region.shape == "cylinder":  # unbounded along its axis unless a span is given
+            a = AXIS[region.axis]
+            lo[a], hi[a] = getattr(region, region.axis) or (-np.inf, np.inf)
         return tuple(lo), tuple(hi)
-    if region.dim == 3:
-        return None
-    box = _bounds_2d(region)
-    return None if box is None else ((box[0], box[2]), (box[1], box[3]))
-
-
-def _bounds_2d(region: Region):
-    if region.shape == "rectangle":
-        return region.x[0], region.x[1], region.y[0], region.y[1]
-    if region.shape == "disc":
-        (cx, cy), r = region.center, region.radius
-        return cx - r, cx + r, cy - r, cy + r
     if region.shape == "polygon":
         v = np.asarray(region.vertices, float)
-        return v[:, 0].min(), v[:, 0].max(), v[:, 1].min(), v[:, 1].max()
+        return tuple(v.min(axis=0)), tuple(v.max(axis=0))
     return None
 
 
