@@ -36,9 +36,9 @@ and 3-D.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
-from ..model.fused import bond_force_magnitude
 from ..model.stencil import project
 
 
@@ -51,10 +51,16 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
 
     As in the fused kernel, each bond is evaluated at both of its nodes (at ``p`` the bonds
     ``p -> p + d`` and ``p - d -> p`` of every offset), so nothing bond-shaped is stored.
+    The offsets are a ``lax.fori_loop`` (their constants arrays, the neighbours dynamic
+    slices of one padded copy), so the program is compiled for one offset, not unrolled for
+    every one: its compile time does not grow with the stencil (8 s for the SEN at m = 4
+    unrolled, on 2 cores).
 
     ``band = (lo, hi)``: only the bond-grid rows ``lo <= j < hi`` (``band_rows``; a mirrored
     half must start at 0, its ghost rows), exact there: their neighbours come from the whole
     grid.  The fields then have ``hi - lo`` rows."""
+    import numpy as np
+
     bonds, material = model.bonds, material or model.material
     alive = bonds.valid if alive is None else model.alive_mask(alive)
     V = bonds.node_volume
@@ -63,41 +69,70 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
     lo, hi = (0, bonds.ny) if band is None else band
     if G and lo:
         raise ValueError("a mirrored half's band must start at row 0 (its ghost rows)")
-
-    def crop(x):  # the band's rows of a node field (..., nx, ny[, nz])
-        axis = x.ndim - dim + 1
-        return x[(slice(None),) * axis + (slice(lo, hi),)]
-
+    R = bonds.reach
     ue, ve = bonds.extend(u), bonds.extend(v)
-    views, alive_views = bonds.padded_views(jnp.concatenate([ue, ve])), bonds.padded_views(alive)
-    at = lambda d: crop(views(*d))
-    at_alive = lambda d: crop(alive_views(*d))
-    ue, ve, alive = crop(ue), crop(ve), crop(alive)
+    dtype = ue.dtype
+    grid = ue.shape[1:]
+    window = (grid[0], hi - lo) + grid[2:]  # the band's cells of the bond grid
+    padded = lambda x, axes: jnp.pad(x, [((R, R) if a in axes else (0, 0)) for a in range(x.ndim)])
+    spatial = lambda x: range(x.ndim - dim, x.ndim)
+    share = bonds.share
+    wide = tuple(a for a in spatial(share) if share.shape[a] > 1)  # share is constant along the others
+    fields_p, alive_p = padded(jnp.concatenate([ue, ve]), spatial(ue)), padded(alive, spatial(alive))
+    share_p = padded(share, wide)
+
+    def view(x, b, d, axes, shape):
+        """``x`` (padded along ``axes``) at ``p + d`` over the band's cells; slot ``b`` of a
+        bond array (``b`` None: every leading slice)."""
+        lead = x.ndim - dim
+        start = [0] * lead if b is None else [b] + [0] * (lead - 1)
+        for a in range(dim):
+            shift = R + d[a] if lead + a in axes else 0
+            start.append(shift + (lo if a == 1 else 0))
+        size = (x.shape[:lead] if b is None else (1,) + x.shape[1:lead]) + \
+            tuple(w if lead + a in axes else 1 for a, w in enumerate(shape))
+        out = jax.lax.dynamic_slice(x, [jnp.asarray(i, jnp.int32) for i in start], size)
+        return out if b is None else out[0]
+
+    at = lambda d: view(fields_p, None, d, spatial(fields_p), window)
+    at_alive = lambda b, d: view(alive_p, b, d, spatial(alive_p), window)
+    share_at = lambda b, d: view(share_p, b, d, wide, window)
+    # the per-offset constants, as the Python floats of the unrolled loop compute them
+    offsets = jnp.asarray(np.asarray(bonds.offsets, np.int32))
+    unit = jnp.asarray(np.asarray(bonds.offset_unit, float), dtype)
+    inv_r, sqrt_r, weight = (jnp.asarray(np.asarray(x, float), dtype) for x in
+                             (bonds.offset_inv_r, bonds.offset_sqrt_r, bonds.offset_weight))
+    magnitude = jnp.asarray([w / V * sr * ir for w, sr, ir in
+                             zip(bonds.offset_weight, bonds.offset_sqrt_r, bonds.offset_inv_r)], dtype)
+    here = (0,) * dim
+    u0, v0 = at(here)[:dim], at(here)[dim:]
     # per node: flux (bonds leaving minus arriving), the four energy terms (half of each bond
-    # to each end) and the force components (leaving minus arriving); one stacked output, one
-    # loop fusion
+    # to each end) and the force components (leaving minus arriving)
     sign = (1.0, 0.5, 0.5, 0.5, 0.5) + (1.0,) * dim
-    acc = [jnp.zeros_like(ue[0]) for _ in sign]
-    for b, (d, e, ir, sr, w) in enumerate(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r,
-                                              bonds.offset_sqrt_r, bonds.offset_weight)):
-        back = tuple(-x for x in d)
+
+    def offset(b, acc):
+        d, e, ir, sr, w = offsets[b], unit[b], inv_r[b], sqrt_r[b], weight[b]
         for start in (True, False):  # the bond p -> p + d, then p - d -> p
-            other = at(d) if start else at(back)
-            (up, vp), (uq, vq) = ((ue, ve), (other[:dim], other[dim:])) if start else \
-                ((other[:dim], other[dim:]), (ue, ve))
-            live = alive[b] if start else at_alive(back)[b]
-            share = crop(bonds.share[b] if start else bonds.share_behind(b))
+            other = at(d) if start else at(-d)
+            (up, vp), (uq, vq) = ((u0, v0), (other[:dim], other[dim:])) if start else \
+                ((other[:dim], other[dim:]), (u0, v0))
+            live = at_alive(b, here if start else -d)
+            part = share_at(b, here if start else -d)
             S = project(uq, up, e) * ir
-            force = jnp.where(live, bond_force_magnitude(S, sr, ir, w / V, material), 0.0) * share * V  # N/m on p
-            energy = jnp.where(live, w * material.g(sr * S), 0.0) * share
+            force = jnp.where(live, magnitude[b] * material.dg(sr * S), 0.0) * part * V  # N/m on p
+            energy = jnp.where(live, w * material.g(sr * S), 0.0) * part
             softened = material.strain_measure(S) >= material.critical_strain(sr)
             carried = 0.5 * force * _along(vp, vq, e)
             rate = force * project(vq, vp, e)
             values = (carried, jnp.where(softened, 0.0, energy), jnp.where(softened, 0.0, rate),
-                      jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0)) + tuple(force * x for x in e)
+                      jnp.where(softened, energy, 0.0), jnp.where(softened, rate, 0.0)) + \
+                tuple(force * e[c] for c in range(dim))
             acc = [a + (c if start or k in (1, 2, 3, 4) else -c) * f
                    for k, (a, c, f) in enumerate(zip(acc, sign, values))]
-    flux, elastic, elastic_rate, softened, softened_rate, *force = jnp.stack(acc)
+        return acc
+
+    acc = jax.lax.fori_loop(0, len(bonds.offsets), offset, [jnp.zeros(window, dtype) for _ in sign])
+    flux, elastic, elastic_rate, softened, softened_rate, *force = acc
     f = bonds.fold(jnp.stack(force)) / V  # L(u), N/m^3
     rows = slice(max(lo - G, 0), hi - G)  # the band's state rows
     state_rows = lambda x: x[:, :, rows]
