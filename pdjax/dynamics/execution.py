@@ -104,10 +104,10 @@ class LocalExecution(Execution):
         return initial_state(self.model) if state is None else state
 
     def first_frame(self, xs, dt, fields):
-        return _first_frame(self.model, xs, dt, True, tuple(fields))
+        return _advance(self.model, xs, dt, jnp.zeros((), jnp.int32), True, tuple(fields))[1]
 
     def advance(self, xs, dt, n_steps, snapshot, fields):
-        xs, (series, nodes) = _advance(self.model, xs, dt, n_steps, snapshot, tuple(fields))
+        xs, (series, nodes) = _advance(self.model, xs, dt, jnp.asarray(n_steps, jnp.int32), snapshot, tuple(fields))
         return xs, series, nodes
 
     def advance_series(self, xs, dt, n_steps, n_frames, fields):
@@ -133,10 +133,12 @@ class LocalExecution(Execution):
 
 
 @eqx.filter_jit
-def _advance(model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
-    frame = lambda mdl, s: diagnostics.frame(mdl, s, dt, snapshot, fields)
-    state, frames = rollout(model, state, dt, n_steps, 1, frame)
-    return state, jax.tree_util.tree_map(lambda x: x[0], frames)
+def _advance(model, state, dt, n_steps, snapshot: bool, fields: tuple):
+    """``n_steps`` steps (a traced count), then the frame: one program for every block length
+    of a run with these fields, the first frame's 0 steps included (the frame of a snapshot
+    was a second program, 3 s of compile for the SEN on 2 cores)."""
+    state = jax.lax.fori_loop(0, n_steps, lambda _, s: step(model, s, dt), state)
+    return state, diagnostics.frame(model, state, dt, snapshot, fields)
 
 
 @eqx.filter_jit
@@ -155,10 +157,6 @@ def _advance_series_counts(model, state, dt, counts):
         return s, frame(s)
 
     return jax.lax.scan(block, state, counts)
-
-
-#: The frame of the initial state, one compiled program (not one per operation).
-_first_frame = eqx.filter_jit(diagnostics.frame)
 
 
 @eqx.filter_jit
