@@ -38,6 +38,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..model.stencil import project
 
@@ -59,8 +60,6 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
     ``band = (lo, hi)``: only the bond-grid rows ``lo <= j < hi`` (``band_rows``; a mirrored
     half must start at 0, its ghost rows), exact there: their neighbours come from the whole
     grid.  The fields then have ``hi - lo`` rows."""
-    import numpy as np
-
     bonds, material = model.bonds, material or model.material
     alive = bonds.valid if alive is None else model.alive_mask(alive)
     V = bonds.node_volume
@@ -155,8 +154,6 @@ def _along(a, b, e):
 def band_rows(model, coords, y_line: float, half_height: float) -> tuple:
     """``(lo, hi)``: the bond-grid rows within ``half_height`` (m) of the line (plane in 3-D)
     ``x2 = y_line`` (from row 0 for a mirrored half), for ``node_fields(..., band=)``."""
-    import numpy as np
-
     x2 = np.asarray(coords[1])[(0, slice(None)) + (0,) * (coords[1].ndim - 2)]
     near = np.nonzero(np.abs(x2 - y_line) < half_height)[0]
     if not len(near):
