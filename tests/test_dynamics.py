@@ -73,8 +73,9 @@ def test_new_constants_and_loads_do_not_recompile():
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
         scene = small_sen()
-        # a block length (27 steps) no other test compiles, so the first run must compile
-        kw = dict(t_end=2.7e-6, dt=0.05e-6, save_every=1.35e-6, progress=False)
+        # snapshot fields no other test asks for (the block length is an argument of the
+        # program, not part of it), so the first run must compile
+        kw = dict(t_end=2.7e-6, dt=0.05e-6, save_every=1.35e-6, progress=False, fields=("failed", "v"))
         # with_parameters' eager arithmetic on the constants may compile tiny ops once per
         # session: done before counting, it is not the simulation recompiling
         other = scene.with_parameters(c=300.0, beta=5e6, f0=2e10)
