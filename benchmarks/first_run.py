@@ -41,7 +41,7 @@ def run(cache: str, extra: list, log: bool = False) -> dict:
             wall = time.perf_counter() - t0
             proc.returncode = os.waitstatus_to_exitcode(status)
             so.seek(0), se.seek(0)
-            stdout, stderr = so.read(), se.read()
+            stdout, stderr = (x.read().replace(out + os.sep, "<out>" + os.sep) for x in (so, se))
         if proc.returncode:
             raise RuntimeError(f"{shlex.join(cmd)} failed:\n{stderr[-2000:]}")
     return {"wall_s": wall, "peak_gb": usage.ru_maxrss / 1e6, "stdout": stdout, "stderr": stderr}
