@@ -65,7 +65,7 @@ def main(argv=None) -> int:
     extra = shlex.split(args.args)
     rows = []
     for name, flags in (("default", []), ("no release rate", ["--no-release-rate"])):
-        for k in range(args.repeats):
+        for _ in range(args.repeats):
             with tempfile.TemporaryDirectory() as cache:
                 cold = run(cache, extra + flags)
                 warm = run(cache, extra + flags)

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..model.fused import bond_force_magnitude
 from ..model.stencil import project
 
 
@@ -96,15 +97,13 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
     at = lambda d: view(fields_p, None, d, spatial(fields_p), window)
     at_alive = lambda b, d: view(alive_p, b, d, spatial(alive_p), window)
     share_at = lambda b, d: view(share_p, b, d, wide, window)
-    # the per-offset constants, as the Python floats of the unrolled loop compute them
+    # the per-offset constants, indexed by the loop's offset
     offsets = jnp.asarray(np.asarray(bonds.offsets, np.int32))
-    unit = jnp.asarray(np.asarray(bonds.offset_unit, float), dtype)
-    inv_r, sqrt_r, weight = (jnp.asarray(np.asarray(x, float), dtype) for x in
-                             (bonds.offset_inv_r, bonds.offset_sqrt_r, bonds.offset_weight))
-    magnitude = jnp.asarray([w / V * sr * ir for w, sr, ir in
-                             zip(bonds.offset_weight, bonds.offset_sqrt_r, bonds.offset_inv_r)], dtype)
+    unit, inv_r, sqrt_r, weight = (jnp.asarray(np.asarray(x, float), dtype) for x in
+                                   (bonds.offset_unit, bonds.offset_inv_r, bonds.offset_sqrt_r, bonds.offset_weight))
     here = (0,) * dim
-    u0, v0 = at(here)[:dim], at(here)[dim:]
+    fields0 = at(here)
+    u0, v0 = fields0[:dim], fields0[dim:]
     # per node: flux (bonds leaving minus arriving), the four energy terms (half of each bond
     # to each end) and the force components (leaving minus arriving)
     sign = (1.0, 0.5, 0.5, 0.5, 0.5) + (1.0,) * dim
@@ -118,7 +117,7 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
             live = at_alive(b, here if start else -d)
             part = share_at(b, here if start else -d)
             S = project(uq, up, e) * ir
-            force = jnp.where(live, magnitude[b] * material.dg(sr * S), 0.0) * part * V  # N/m on p
+            force = jnp.where(live, bond_force_magnitude(S, sr, ir, w / V, material), 0.0) * part * V  # N/m on p
             energy = jnp.where(live, w * material.g(sr * S), 0.0) * part
             softened = material.strain_measure(S) >= material.critical_strain(sr)
             carried = 0.5 * force * _along(vp, vq, e)

@@ -137,8 +137,13 @@ def _advance(model, state, dt, n_steps, snapshot: bool, fields: tuple):
     """``n_steps`` steps (a traced count), then the frame: one program for every block length
     of a run with these fields, the first frame's 0 steps included (the frame of a snapshot
     was a second program, 3 s of compile for the SEN on 2 cores)."""
-    state = jax.lax.fori_loop(0, n_steps, lambda _, s: step(model, s, dt), state)
+    state = _steps(model, state, dt, n_steps)
     return state, diagnostics.frame(model, state, dt, snapshot, fields)
+
+
+def _steps(model, state, dt, n):
+    """``n`` steps (a traced count: the program does not depend on it)."""
+    return jax.lax.fori_loop(0, n, lambda _, s: step(model, s, dt), state)
 
 
 @eqx.filter_jit
@@ -153,7 +158,7 @@ def _advance_series_counts(model, state, dt, counts):
     frame = lambda s: diagnostics.frame(model, s, dt, False, ())
 
     def block(s, n):
-        s = jax.lax.fori_loop(0, n, lambda _, x: step(model, x, dt), s)
+        s = _steps(model, s, dt, n)
         return s, frame(s)
 
     return jax.lax.scan(block, state, counts)
