@@ -480,6 +480,7 @@ class ResultsWriter:
                         group.create_dataset(name, data=np.asarray(value))
                 group.create_dataset("frame", data=-1)
         self._datasets = {name: self.series[name] for name in self.series}
+        self._rows = []  # series rows not yet written (``flush``)
         self.file.swmr_mode = True
 
     @staticmethod
@@ -497,13 +498,11 @@ class ResultsWriter:
         """One frame: ``row`` of series values, an optional ``snapshot`` of node fields, the
         crack ``tips`` ``(MAX_TIPS, d)`` (NaN-padded) and their ids (-1-padded).  ``flush``
         makes it visible to readers (and safe from a kill) now; the driver flushes once per
-        batch of series frames.  (Writing a batch's rows with one resize per dataset was
-        measured: no faster, about 0.15 ms a frame either way.)"""
-        for name, ds in self._datasets.items():
-            if name not in ("crack_tips", "crack_tip_ids"):
-                self._append(ds, row[name])
-        self._append(self._datasets["crack_tips"], np.full((MAX_TIPS, self.dim), np.nan) if tips is None else tips)
-        self._append(self._datasets["crack_tip_ids"], np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids)
+        batch of series frames.  The series rows wait in memory until then and are written
+        with one resize and one write per dataset: row by row, the 14 datasets of the SEN
+        cost 2.1 ms a frame, a quarter of a step at 1.5e5 nodes."""
+        self._rows.append((row, np.full((MAX_TIPS, self.dim), np.nan) if tips is None else tips,
+                           np.full(MAX_TIPS, -1) if tip_ids is None else tip_ids))
         if snapshot is not None:
             self._append(self.snaps["t"], row["t"])
             for name in self.snaps:
@@ -512,12 +511,26 @@ class ResultsWriter:
         if flush:
             self.flush()
 
+    def _write_rows(self) -> None:
+        """Write the series rows appended since the last flush."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        columns = {"crack_tips": np.stack([r[1] for r in rows]), "crack_tip_ids": np.stack([r[2] for r in rows])}
+        for name, ds in self._datasets.items():
+            values = columns[name] if name in columns else np.asarray([r[0][name] for r in rows])
+            n = ds.shape[0]
+            ds.resize(n + len(rows), axis=0)
+            ds[n:] = values
+
     def flush(self) -> None:
         """Make the frames appended so far visible to readers (and safe from a kill)."""
+        self._write_rows()
         self.file.flush()
 
     def checkpoint(self, state, frame: int) -> None:
         """Store the stepper state (overwriting the previous checkpoint)."""
+        self._write_rows()  # the series up to the checkpoint's frame
         group = self.file["checkpoint"]
         for name in CHECKPOINT:
             value = getattr(state, name)
@@ -535,6 +548,7 @@ class ResultsWriter:
             return
         try:
             if self.file.id.valid:
+                self._write_rows()
                 self.file.close()
             with h5py.File(self.path, "a", libver=LIBVER, locking=False) as f:
                 f.attrs["status"] = status

@@ -239,21 +239,33 @@ def mask_views(bonds, mask):
     return lambda b, d: at(*d)[b]
 
 
-def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
-    """A frame's bond sums in one pass over the stencil, nothing bond-shaped written: the
-    single-pass counterpart of ``diagnostics.frame``'s generic path for a ``StencilBonds``
-    layout, evaluated on the bond grid of ``u`` (mirrored or not).
+#: Softened-bond flags per word of a frame (``fused_frame``): a word is a float node array
+#: holding ``sum 2^(b % FRAME_WORD_BITS)`` over its softened bonds, exact in float32's 24-bit
+#: significand.
+FRAME_WORD_BITS = 16
 
-    Each bond's strain ``S`` and its tests are computed exactly as ``bond_strain`` and
-    ``energy.softened_bonds`` compute them (the same operations on the same operands), at
-    both of its nodes, so the softened bonds, and everything counted from them, are the
-    generic path's bit for bit; the sums (energies) differ in their order only.
+
+def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
+    """A frame's bond sums, nothing bond-shaped written: the counterpart of
+    ``diagnostics.frame``'s generic path for a ``StencilBonds`` layout, evaluated on the bond
+    grid of ``u`` (mirrored or not).
+
+    Each bond ``p -> p + d`` is evaluated once, at ``p``: its strain ``S`` and its tests are
+    computed exactly as ``bond_strain`` and ``energy.softened_bonds`` compute them (the same
+    operations on the same operands), so the softened bonds, and everything counted from
+    them, are the generic path's bit for bit; the sums (energies) differ in their order only.
+    The pass writes, per node, the sums and the bond's softening flag as a bit of a word
+    (``FRAME_WORD_BITS``); a second pass, of integer work only, ORs at each node the bits
+    of its own bonds and of the bonds that end at it (``_soft_nodes``).  Evaluated at both
+    ends instead, in one pass, XLA split the frame into a loop per output, each repeating
+    the strains: 1.3-2 steps per series save at 1.5e5 nodes (``benchmarks/save_cost.py``).
 
     A layout with at most ``MAX_FUSED_TERMS`` (component, offset) terms (2-D up to m = 4)
-    sums every offset in one loop fusion, the program of pdjax before 3-D; one with more
-    (3-D, 2-D from m = 4.5) sums its offsets in groups, as ``fused_force`` does
-    (``_grouped_frame``): the same operations in the same order, the groups one after the
-    other.
+    sums every offset in one loop fusion; one with more (3-D, 2-D from m = 4.5) sums its
+    offsets in groups, as ``fused_force`` does: the same operations in the same order, the
+    groups one after the other.  Both keep the sums stacked in one float array (counts and
+    bits as exact small integers), so that the loop has one output and its terms fuse into
+    it (``grouped_force`` for why one output).
 
     Returns node arrays: ``energy`` (each bond's ``coef g(sqrt(r) S)`` at its first node, live
     bonds only; bond grid), ``broken`` and ``broken_coef`` (per first node, the number and
@@ -267,67 +279,55 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
     at = bonds.padded_views(ue)
     dtype = ue.dtype
     critical = material.critical_strain(jnp.asarray(bonds.offset_sqrt_r, dtype))
-    zeros = jnp.zeros_like(ue[0])  # like ue: varying over the shards inside shard_map
     here = (0,) * bonds.dim
     constants = list(zip(bonds.offsets, bonds.offset_unit, bonds.offset_inv_r, bonds.offset_sqrt_r,
                          bonds.offset_weight))
+    B = len(constants)
+    W = -(-B // FRAME_WORD_BITS)  # words per flag set
 
     def accumulate(sums, offsets):
-        """``sums = (energy, broken, broken_coef, soft, anys)`` plus the bonds of ``offsets``
-        (indices into ``constants``)."""
-        energy, broken, broken_coef, soft, anys = sums
+        """``sums`` (stacked: energy, broken, broken_coef, then ``W`` words of softened bonds
+        and ``W`` per mask of ``masks``) plus the bonds ``p -> p + d`` of ``offsets`` (indices
+        into ``constants``)."""
+        energy, broken, broken_coef, *words = list(sums)
         for b in offsets:
             d, e, ir, sr, w = constants[b]
-            back = tuple(-x for x in d)
-            ahead, behind = at(*d), at(*back)
-            S_out = project(ahead, ue, e) * ir  # the bond p -> p + d
-            S_in = project(ue, behind, e) * ir  # the bond p - d -> p
-            valid_out, valid_in = valid_at(b, here), valid_at(b, back)
-            live_out, live_in = on_at(b, here), on_at(b, back)
-            soft_out = valid_out & ((material.strain_measure(S_out) >= critical[b]) | ~live_out)
-            soft_in = valid_in & ((material.strain_measure(S_in) >= critical[b]) | ~live_in)
-            soft = soft | soft_out | soft_in
+            S = project(at(*d), ue, e) * ir
+            valid, live = valid_at(b, here), on_at(b, here)
+            soft = valid & ((material.strain_measure(S) >= critical[b]) | ~live)
             coef = w * bonds.share[b]
-            energy = energy + coef * jnp.where(live_out, material.g(sr * S_out), 0.0)
-            gone = valid_out & ~live_out
-            broken = broken + gone
+            energy = energy + coef * jnp.where(live, material.g(sr * S), 0.0)
+            gone = valid & ~live
+            broken = broken + jnp.where(gone, 1.0, 0.0)
             broken_coef = broken_coef + jnp.where(gone, coef, 0.0)
-            anys = [a | (soft_out & m(b, here)) | (soft_in & m(b, back)) for a, m in zip(anys, mask_at)]
-        return energy, broken, broken_coef, soft, anys
+            bit, j = float(2 ** (b % FRAME_WORD_BITS)), b // FRAME_WORD_BITS
+            words[j] = words[j] + jnp.where(soft, bit, 0.0)
+            for i, m in enumerate(mask_at):
+                words[W * (i + 1) + j] = words[W * (i + 1) + j] + jnp.where(soft & m(b, here), bit, 0.0)
+        return jnp.stack([energy, broken, broken_coef, *words])
 
-    soft = jnp.zeros_like(ue[0], bool)
-    start = (zeros, jnp.zeros_like(ue[0], jnp.int32), zeros, soft, [soft] * len(masks))
-    B = len(constants)
+    start = jnp.zeros((3 + W * (1 + len(masks)),) + ue.shape[1:], dtype)  # like ue: varying over shards
     if bonds.dim * B <= MAX_FUSED_TERMS:
-        energy, broken, broken_coef, soft, anys = accumulate(start, range(B))
+        sums = jax.lax.optimization_barrier(accumulate(start, range(B)))  # one fusion writes them all
     else:
-        energy, broken, broken_coef, soft, anys = _grouped_frame(accumulate, B, bonds.dim, start)
-    return {"energy": energy, "broken": broken, "broken_coef": broken_coef, "soft": bonds.rows(soft),
-            "any": [bonds.rows(a) for a in anys]}
+        size = max(1, MAX_FUSED_TERMS // bonds.dim)
+        groups = [range(i, min(B, i + size)) for i in range(0, B, size)]
+        branches = [lambda carry, g=g: accumulate(carry, g) for g in groups]
+        sums = jax.lax.scan(lambda carry, i: (jax.lax.switch(i, branches, carry), None), start,
+                            jnp.arange(len(groups)))[0]
+    flags = [_soft_nodes(bonds, sums[3 + W * i:3 + W * (i + 1)]) for i in range(1 + len(masks))]
+    return {"energy": sums[0], "broken": sums[1].astype(jnp.int32), "broken_coef": sums[2], "soft": flags[0],
+            "any": flags[1:]}
 
 
-def _grouped_frame(accumulate, n_offsets, dim, start):
-    """``accumulate(start, range(n_offsets))`` (the frame's sums) over offsets in groups of
-    ``MAX_FUSED_TERMS // dim``, a group per iteration of a ``lax.scan`` whose body switches
-    on the group, as ``grouped_force`` sums the force.  The sums travel between groups
-    stacked in one float array (counts and flags as exact small integers: a count is at
-    most the number of offsets), so that each branch has one output and its terms fuse
-    into it (``grouped_force`` for why one output)."""
-    size = max(1, MAX_FUSED_TERMS // dim)
-    groups = [range(i, min(n_offsets, i + size)) for i in range(0, n_offsets, size)]
-    energy, broken, broken_coef, soft, anys = start
-    dtype = energy.dtype
-
-    def stacked(sums):
-        energy, broken, broken_coef, soft, anys = sums
-        return jnp.stack([energy, broken_coef, broken.astype(dtype), soft.astype(dtype)]
-                         + [a.astype(dtype) for a in anys])
-
-    def branch(carry, g):
-        sums = (carry[0], carry[2].astype(jnp.int32), carry[1], carry[3] > 0, [a > 0 for a in carry[4:]])
-        return stacked(accumulate(sums, g))
-
-    branches = [lambda carry, g=g: branch(carry, g) for g in groups]
-    out = jax.lax.scan(lambda carry, i: (jax.lax.switch(i, branches, carry), None), stacked(start),
-                       jnp.arange(len(groups)))[0]
-    return out[0], out[2].astype(jnp.int32), out[1], out[3] > 0, [a > 0 for a in out[4:]]
+def _soft_nodes(bonds, words):
+    """Per state node: is a bond of it flagged in ``words`` (``fused_frame``'s float words,
+    bit ``b % FRAME_WORD_BITS`` of word ``b // FRAME_WORD_BITS`` for the bond ``p -> p + d_b``
+    at ``p``)?  Its own bonds, and the bonds ``p - d_b -> p``: bit ``b`` at ``p - d_b``."""
+    bits = words.astype(jnp.uint32)
+    at = bonds.padded_views(bits)
+    out = jnp.any(bits != 0, axis=0)
+    for b, d in enumerate(bonds.offsets):
+        j, k = divmod(b, FRAME_WORD_BITS)
+        out = out | (((at(*(-x for x in d))[j] >> k) & 1) == 1)
+    return bonds.rows(out)
