@@ -242,7 +242,7 @@ def mask_views(bonds, mask):
 #: Softened-bond flags per word of a frame (``fused_frame``): a word is a float node array
 #: holding ``sum 2^(b % FRAME_WORD_BITS)`` over its softened bonds, exact in float32's 24-bit
 #: significand.
-FRAME_WORD_BITS = 16
+FRAME_WORD_BITS = 24
 
 
 def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
@@ -286,9 +286,8 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
     W = -(-B // FRAME_WORD_BITS)  # words per flag set
 
     def accumulate(sums, offsets):
-        """``sums`` (stacked: energy, broken, broken_coef, then ``W`` words of softened bonds
-        and ``W`` per mask of ``masks``) plus the bonds ``p -> p + d`` of ``offsets`` (indices
-        into ``constants``)."""
+        """``sums`` (stacked: energy, broken, broken_coef, then the ``W`` words of softened
+        bonds) plus the bonds ``p -> p + d`` of ``offsets`` (indices into ``constants``)."""
         energy, broken, broken_coef, *words = list(sums)
         for b in offsets:
             d, e, ir, sr, w = constants[b]
@@ -302,32 +301,46 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
             broken_coef = broken_coef + jnp.where(gone, coef, 0.0)
             bit, j = float(2 ** (b % FRAME_WORD_BITS)), b // FRAME_WORD_BITS
             words[j] = words[j] + jnp.where(soft, bit, 0.0)
-            for i, m in enumerate(mask_at):
-                words[W * (i + 1) + j] = words[W * (i + 1) + j] + jnp.where(soft & m(b, here), bit, 0.0)
         return jnp.stack([energy, broken, broken_coef, *words])
 
-    start = jnp.zeros((3 + W * (1 + len(masks)),) + ue.shape[1:], dtype)  # like ue: varying over shards
+    start = jnp.zeros((3 + W,) + ue.shape[1:], dtype)  # like ue: varying over shards
     if bonds.dim * B <= MAX_FUSED_TERMS:
-        sums = jax.lax.optimization_barrier(accumulate(start, range(B)))  # one fusion writes them all
+        sums = _materialised(accumulate(start, range(B)))
     else:
         size = max(1, MAX_FUSED_TERMS // bonds.dim)
         groups = [range(i, min(B, i + size)) for i in range(0, B, size)]
         branches = [lambda carry, g=g: accumulate(carry, g) for g in groups]
         sums = jax.lax.scan(lambda carry, i: (jax.lax.switch(i, branches, carry), None), start,
                             jnp.arange(len(groups)))[0]
-    flags = [_soft_nodes(bonds, sums[3 + W * i:3 + W * (i + 1)]) for i in range(1 + len(masks))]
-    return {"energy": sums[0], "broken": sums[1].astype(jnp.int32), "broken_coef": sums[2], "soft": flags[0],
-            "any": flags[1:]}
+    bits = sums[3:].astype(jnp.uint32)
+    return {"energy": sums[0], "broken": sums[1].astype(jnp.int32), "broken_coef": sums[2],
+            "soft": _soft_nodes(bonds, bits), "any": [_soft_nodes(bonds, bits, m) for m in mask_at]}
 
 
-def _soft_nodes(bonds, words):
-    """Per state node: is a bond of it flagged in ``words`` (``fused_frame``'s float words,
-    bit ``b % FRAME_WORD_BITS`` of word ``b // FRAME_WORD_BITS`` for the bond ``p -> p + d_b``
-    at ``p``)?  Its own bonds, and the bonds ``p - d_b -> p``: bit ``b`` at ``p - d_b``."""
-    bits = words.astype(jnp.uint32)
+def _materialised(x):
+    """``x``, computed by one fusion of its own: through an optimization barrier, which
+    XLA's CPU pipeline keeps only around a value of another type (a bitcast to unsigned
+    integers of the same width).  Without it XLA splits the stacked sums again into their
+    consumers' fusions (the energy into one fusion per offset for its reduction)."""
+    kind = jnp.dtype(f"uint{8 * x.dtype.itemsize}")
+    return jax.lax.bitcast_convert_type(jax.lax.optimization_barrier(jax.lax.bitcast_convert_type(x, kind)), x.dtype)
+
+
+def _soft_nodes(bonds, bits, mask_at=None):
+    """Per state node: is a bond of it flagged in ``bits`` (``fused_frame``'s words, bit
+    ``b % FRAME_WORD_BITS`` of word ``b // FRAME_WORD_BITS`` for the bond ``p -> p + d_b`` at
+    ``p``), and, with ``mask_at`` (``mask_views`` of a bond mask), in the mask?  Its own
+    bonds, and the bonds ``p - d_b -> p``: bit ``b`` at ``p - d_b``."""
     at = bonds.padded_views(bits)
-    out = jnp.any(bits != 0, axis=0)
+    here = (0,) * bonds.dim
+    flagged = lambda words, j, k: ((words[j] >> k) & 1) == 1
+    out = (bits != 0).any(axis=0) if mask_at is None else jnp.zeros(bits.shape[1:], bool)
     for b, d in enumerate(bonds.offsets):
         j, k = divmod(b, FRAME_WORD_BITS)
-        out = out | (((at(*(-x for x in d))[j] >> k) & 1) == 1)
+        back = tuple(-x for x in d)
+        flag_in = flagged(at(*back), j, k)
+        if mask_at is None:
+            out = out | flag_in
+        else:
+            out = out | (flagged(bits, j, k) & mask_at(b, here)) | (flag_in & mask_at(b, back))
     return bonds.rows(out)
