@@ -25,6 +25,16 @@ def machine() -> dict:
             "jax": jax.__version__, "python": platform.python_version()}
 
 
+def package_commit(package) -> str | None:
+    """The git commit of the checkout a package was imported from (None outside a checkout):
+    which code a result measured, without naming the machine's paths."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=os.path.dirname(package.__file__),
+                              capture_output=True, text=True, check=True).stdout.strip() or None
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def write_result(name: str, data) -> str:
     """Write ``data`` as JSON to ``benchmarks/results/<name>``; returns the path."""
     path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", name)

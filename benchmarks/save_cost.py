@@ -36,7 +36,7 @@ import sys
 import tempfile
 import time
 
-from .common import machine, write_result
+from .common import machine, package_commit, write_result
 
 BLOCK = 4          # steps per save
 SAVES = 48         # saves of the saving runs
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
                   f"{row['snapshot_cpu_steps']:.2f} steps of {row['step_cpu_ms']:.2f} CPU ms", flush=True)
     data = {"machine": machine(), "block": BLOCK, "saves": saves, "repeats": args.repeats,
             "scene": args.deck or f"sen m = {args.m:g}", "set": args.set, "load": os.getloadavg(),
-            "pdjax": os.path.dirname(pdjax.__file__),
+            "pdjax": package_commit(pdjax),
             "rows": rows}
     if os.sep in args.out:
         import json
