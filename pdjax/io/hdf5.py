@@ -468,10 +468,10 @@ class ResultsWriter:
             self._create(self.series, "crack_tip_ids", (MAX_TIPS,), np.int64, compress=False)
             self.snaps.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(256,), dtype=np.float64)
             real = np.dtype(attrs.get("precision", "float64"))  # float fields: the run's precision
-            for name in fields:
-                dtype = FIELDS[name][1]
-                self._create(self.snaps, name, (self.n,) + field_tail(name, self.dim),
-                             real if dtype == np.float64 else dtype)
+            for name in fields:  # u and v raw: gzip took 1 s of the README's run for 13 % of their size
+                dtype, tail = FIELDS[name][1], field_tail(name, self.dim)
+                self._create(self.snaps, name, (self.n,) + tail, real if dtype == np.float64 else dtype,
+                             compress=not (tail and dtype == np.float64))
             if state is not None:
                 group = self.file.create_group("checkpoint")
                 for name in CHECKPOINT:
