@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import diagnostics
-from .stepper import State, initial_state, rollout, step
+from .stepper import State, initial_state, rollout, step, steps
 
 
 class Execution(abc.ABC):
@@ -137,13 +137,8 @@ def _advance(model, state, dt, n_steps, snapshot: bool, fields: tuple):
     """``n_steps`` steps (a traced count), then the frame: one program for every block length
     of a run with these fields, the first frame's 0 steps included (the frame of a snapshot
     was a second program, 3 s of compile for the SEN on 2 cores)."""
-    state = _steps(model, state, dt, n_steps)
+    state = steps(model, state, dt, n_steps)
     return state, diagnostics.frame(model, state, dt, snapshot, fields)
-
-
-def _steps(model, state, dt, n):
-    """``n`` steps (a traced count: the program does not depend on it)."""
-    return jax.lax.fori_loop(0, n, lambda _, s: step(model, s, dt), state)
 
 
 @eqx.filter_jit
@@ -158,14 +153,14 @@ def _advance_series_counts(model, state, dt, counts):
     frame = lambda s: diagnostics.frame(model, s, dt, False, ())
 
     def block(s, n):
-        s = _steps(model, s, dt, n)
+        s = steps(model, s, dt, n)
         return s, frame(s)
 
     return jax.lax.scan(block, state, counts)
 
 
 @eqx.filter_jit
-def _finite_steps(model, state, dt, n_steps: int):
+def _finitesteps(model, state, dt, n_steps: int):
     def body(s, _):
         s = step(model, s, dt)
         return s, jnp.all(jnp.isfinite(s.u)) & jnp.all(jnp.isfinite(s.v))

@@ -149,6 +149,11 @@ def step(model, state: State, dt, material=None) -> State:
     return State(u, v, a, alive, n, work, p, u_lo)
 
 
+def steps(model, state: State, dt, n) -> State:
+    """``n`` steps (a traced count: one program for any number of steps, 0 included)."""
+    return jax.lax.fori_loop(0, n, lambda _, s: step(model, s, dt), state)
+
+
 def rollout(model, state: State, dt, n_inner: int, n_outer: int,
             frame: Callable | None = None, material=None, checkpoint: bool = False):
     """``n_outer`` blocks of ``n_inner`` steps; returns ``(state, frames)`` where ``frames``

@@ -303,7 +303,7 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
             words[j] = words[j] + jnp.where(soft, bit, 0.0)
         return jnp.stack([energy, broken, broken_coef, *words])
 
-    start = jnp.zeros((3 + W,) + ue.shape[1:], dtype)  # like ue: varying over shards
+    start = jnp.stack([jnp.zeros_like(ue[0])] * (3 + W))  # like ue: varying over the shards inside shard_map
     if bonds.dim * B <= MAX_FUSED_TERMS:
         sums = _materialised(accumulate(start, range(B)))
     else:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from ..dynamics import diagnostics
 from ..dynamics.diagnostics import frame
-from ..dynamics.stepper import State, state_from, rollout as _rollout
+from ..dynamics.stepper import State, state_from, steps, rollout as _rollout
 from .domain import AXIS, NODES, REPLICATED, STATE, ShardPlan
 
 
@@ -41,32 +41,26 @@ def _sharded(plan: ShardPlan, fn, model, state, out_specs, *extra):
 
 
 @eqx.filter_jit
-def _advance(plan, model, state, dt, n_steps: int, snapshot: bool, fields: tuple):
-    def local(model, state, dt):
-        frame_fn = lambda m, s: frame(m, s, dt, snapshot, fields)
-        s, (series, nodes) = _rollout(model, _local(state), dt, n_steps, 1, frame_fn)
-        take = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)
-        return _global(s), take(series), take(nodes)
-    return _sharded(plan, local, model, state, (plan.state_specs(state), REPLICATED, NODES), dt)
+def _advance(plan, model, state, dt, n_steps, snapshot: bool, fields: tuple):
+    """``n_steps`` steps (a traced count: one program for every block length of a run with
+    these fields, the first frame's 0 steps included), then the frame."""
+    def local(model, state, dt, n):
+        s = steps(model, _local(state), dt, n)
+        series, nodes = frame(model, s, dt, snapshot, fields)
+        return _global(s), series, nodes
+    return _sharded(plan, local, model, state, (plan.state_specs(state), REPLICATED, NODES), dt, n_steps)
 
 
 def advance(plan: ShardPlan, state: State, dt, n_steps: int, snapshot: bool = True,
             fields: tuple = diagnostics.SNAPSHOT_FIELDS, model=None):
     """``n_steps`` steps then one frame: ``(state, series, node_fields)`` (sharded arrays)."""
-    return _advance(_Static(plan), plan.model if model is None else model, state, dt, n_steps, snapshot,
-                    tuple(fields))
-
-
-@eqx.filter_jit
-def _first(plan, model, state, dt, fields: tuple):
-    def local(model, state, dt):
-        return frame(model, _local(state), dt, True, fields)
-    return _sharded(plan, local, model, state, (REPLICATED, NODES), dt)
+    return _advance(_Static(plan), plan.model if model is None else model, state, dt,
+                    jnp.asarray(n_steps, jnp.int32), snapshot, tuple(fields))
 
 
 def first_frame(plan: ShardPlan, state: State, dt, fields=diagnostics.SNAPSHOT_FIELDS, model=None):
-    """The frame of ``state`` itself: ``(series, node_fields)``."""
-    return _first(_Static(plan), plan.model if model is None else model, state, dt, tuple(fields))
+    """The frame of ``state`` itself: ``(series, node_fields)`` (``advance`` by 0 steps)."""
+    return advance(plan, state, dt, 0, True, fields, model)[1:]
 
 
 @eqx.filter_jit
