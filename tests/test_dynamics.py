@@ -8,7 +8,7 @@ import pytest
 import pdjax
 from conftest import small_sen
 from pdjax.dynamics import diagnostics
-from pdjax.dynamics.stepper import initial_state, rollout
+from pdjax.dynamics.stepper import initial_state, rollout, state_from
 
 
 def smooth_field(x, amplitude):
@@ -139,3 +139,18 @@ def test_energy_balance_with_fracture_converges_at_second_order():
     assert np.max(np.abs(res[0.8e-6] / W)) < 1.1e-3
     for big, small in ((0.8e-6, 0.4e-6), (0.4e-6, 0.2e-6)):
         np.testing.assert_allclose(res[big] / res[small], 4.0, atol=0.05)
+
+
+def test_initial_state_at_rest_is_the_state_with_its_force_evaluated():
+    """At rest with nothing prescribed ``initial_state`` skips the force kernel: its state
+    equals bit for bit (signs of zeros too) the one whose force was evaluated; with a
+    displacement the force is evaluated and the acceleration is not zero."""
+    model = small_sen().model
+    rest = initial_state(model)
+    full = state_from(model, rest.u, rest.v, rest.alive, model.material, rest.u_lo)
+    for name in ("u", "v", "a", "power", "work"):
+        x, y = np.asarray(getattr(rest, name)), np.asarray(getattr(full, name))
+        assert np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), name
+    n = len(model.bonds.from_state(rest.u))
+    moved = initial_state(model, u0=1e-6 * np.random.default_rng(0).normal(size=(n, 2)))
+    assert float(jnp.max(jnp.abs(moved.a))) > 0

@@ -42,7 +42,8 @@ def test_one_pass_frame_equals_the_generic_frame(broken_state):
         assert np.asarray(fs[key]) == np.asarray(gs[key]), key
     for key in ("strain_energy", "fracture_energy", "energy_residual"):
         assert float(fs[key]) == pytest.approx(float(gs[key]), rel=ROUND_OFF, abs=ROUND_OFF * float(gs["external_work"])), key
-    assert set(fn) == set(gn) and "softening" in fn
+    assert set(fn) == set(gn) and "softening" in fn and "damage" in fn
+    assert 0 < np.count_nonzero(np.asarray(fn["damage"])) < np.size(fn["damage"])
     for key in fn:
         assert np.array_equal(np.asarray(fn[key]), np.asarray(gn[key])), key
 
@@ -97,7 +98,7 @@ def test_grouped_frame_equals_the_generic_frame(case):
     """Past ``MAX_FUSED_TERMS`` the one-pass frame sums its offsets in groups: a 3-D block
     (mirrored and whole) and the mirrored SEN at m = 6 (its crack-line probe's bond masks
     too) give the generic frame's counts and flags bit for bit, its energies to round-off
-    (a series frame: the softened nodes, the failed bonds and the energies all come from
+    (the softened nodes, the failed bonds, the energies and the damage field all come from
     the one pass)."""
     from pdjax.model.fused import MAX_FUSED_TERMS
 
@@ -111,7 +112,7 @@ def test_grouped_frame_equals_the_generic_frame(case):
     assert b.dim * len(b.offsets) > MAX_FUSED_TERMS  # the grouped path
     state = _random_broken(model, amplitude)
     generic = eqx.tree_at(lambda m: m.kernel, model, GradKernel())
-    (fs, fn), (gs, gn) = (jax.jit(lambda s, m=m: diagnostics.frame(m, s, 1e-9, False, ()))(state)
+    (fs, fn), (gs, gn) = (jax.jit(lambda s, m=m: diagnostics.frame(m, s, 1e-9, True, ("damage",)))(state)
                           for m in (model, generic))
     assert 0 < int(fs["failed_bonds"]) < b.n_bonds and 0 < int(fs["softened_nodes"]) < b.valid[0].size
     assert set(fs) == set(gs)
@@ -121,6 +122,7 @@ def test_grouped_frame_equals_the_generic_frame(case):
     for key in ("strain_energy", "fracture_energy"):
         assert float(gs[key]) > 0
         assert float(fs[key]) == pytest.approx(float(gs[key]), rel=ROUND_OFF), key
-    assert set(fn) == set(gn) and "softening" in fn
+    assert set(fn) == set(gn) and "softening" in fn and "damage" in fn
+    assert 0 < np.count_nonzero(np.asarray(fn["damage"])) < np.size(fn["damage"])
     for key in fn:
         assert np.array_equal(np.asarray(fn[key]), np.asarray(gn[key])), key

@@ -17,9 +17,9 @@ Energies are those of the whole body, also for a mirrored half-domain scene.  On
 serves one device and a device mesh: the model's ``Domain`` says which arrays a part owns
 and how its sums join the others' (``domain.py``).  A kernel may compute the frame's bond
 sums in one pass (``ForceKernel.frame_sums``; the fused kernel's ``fused.fused_frame``,
-which writes no bond array); otherwise, and for a snapshot's damage field, the frame takes
+which writes no bond array, a snapshot's damage field included); otherwise the frame takes
 the generic path (the bond strains, then ``energy.softened_bonds``).  Both give the same
-softened bonds bit for bit; their energy sums differ in order only
+softened bonds and damage bit for bit; their energy sums differ in order only
 (``tests/test_frame_kernel.py``).
 """
 
@@ -36,10 +36,11 @@ from .probes import FrameView
 SNAPSHOT_FIELDS = ("u", "v", "damage", "softening", "failed")
 
 
-def damage(bonds, soft):
-    """Per state node: the fraction of its bond weight that is softened or broken, in [0, 1]."""
+def damage(bonds, soft_weight):
+    """Per state node: the fraction of its bond weight that is softened or broken, in [0, 1],
+    from the weight of its softened or broken bonds (``node_weight`` of the softened bonds)."""
     total = bonds.node_weight(bonds.valid)
-    return bonds.node_weight(soft) / jnp.where(total > 0, total, 1.0)
+    return soft_weight / jnp.where(total > 0, total, 1.0)
 
 
 def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tuple[dict, dict]:
@@ -54,7 +55,7 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
     sums = model.kernel.frame_sums(u, bonds, mat, state.alive, masks)  # None: the generic path
     alive = model.alive_mask(state.alive)  # over the part the bonds see (unused ones compile away)
     S = soft = None
-    if sums is None or (snapshot and "damage" in fields):
+    if sums is None:
         S = bonds.bond_strain(u)
         soft = softened_bonds(S, bonds, mat, alive)
     if sums is None:
@@ -94,7 +95,8 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
         if "v" in fields:
             nodes["v"] = domain.vector_output(bonds, state.v)
         if "damage" in fields:
-            nodes["damage"] = domain.node_output(bonds, own(damage(bonds, soft), 0))
+            soft_weight = bonds.node_weight(soft) if sums is None else sums["soft_weight"]
+            nodes["damage"] = domain.node_output(bonds, own(damage(bonds, soft_weight), 0))
         if "failed" in fields:
             failed_node = (own(bonds.node_any(bonds.valid & ~alive), 0) if alive is not None
                            else jnp.zeros_like(soft_node))

@@ -96,7 +96,8 @@ def initial_state(model, u0=None, v0=None, material=None, compensated: bool | No
     if compensated is None:
         compensated = jnp.dtype(dtype) == jnp.float32
     u_lo = jnp.zeros_like(u) if compensated else None
-    return state_from(model, u, v, alive, material or model.material, u_lo)
+    rest = u0 is None and not model.loading.prescribed  # no displacement: no internal force
+    return state_from(model, u, v, alive, material or model.material, u_lo, rest)
 
 
 #: The intact bonds in the carried form, one compiled program (packing is ~70 small operations).
@@ -104,13 +105,15 @@ _initial_alive = eqx.filter_jit(lambda model: model.initial_alive())
 
 
 @eqx.filter_jit
-def state_from(model, u, v, alive, material, u_lo):
+def state_from(model, u, v, alive, material, u_lo, rest: bool = False):
     """The ``State`` at ``t = 0`` of displacement ``u`` and velocity ``v`` (state layout), the
-    prescribed motions imposed and the acceleration from the forces."""
+    prescribed motions imposed and the acceleration from the forces.  ``rest``: ``u`` is zero
+    and nothing is prescribed, so the internal force is zero, exactly (every bond's strain is
+    0), and its kernel is not compiled (1 s of the SEN's first run on 2 cores)."""
     t = jnp.zeros((), u.dtype)
     u = model.loading.impose_displacement(u, t)
     v = model.loading.impose_velocity(v, t)
-    f = model.internal_force(u, alive, material)
+    f = jnp.zeros_like(u) if rest else model.internal_force(u, alive, material)
     b = model.body_force(t)
     a = _imposed_acceleration(model, (f + b) / material.rho, t, jnp.asarray(1e-9, u.dtype))
     p = external_power(model, v, a, f, b, material)

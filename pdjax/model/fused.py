@@ -270,8 +270,10 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
     Returns node arrays: ``energy`` (each bond's ``coef g(sqrt(r) S)`` at its first node, live
     bonds only; bond grid), ``broken`` and ``broken_coef`` (per first node, the number and
     the summed ``coef`` of the valid bonds not ``alive``; bond grid), ``soft`` (per state
-    node, whether a bond of it is softened or broken) and ``any`` (per state node and per
-    bond mask of ``masks``, whether one of its softened bonds is in the mask)."""
+    node, whether a bond of it is softened or broken), ``any`` (per state node and per
+    bond mask of ``masks``, whether one of its softened bonds is in the mask) and
+    ``soft_weight`` (per state node, the weight of its softened bonds: the damage field's
+    numerator; compiled away where unused)."""
     valid_at = mask_views(bonds, bonds.valid)
     on_at = valid_at if alive is None else mask_views(bonds, alive)
     mask_at = [_rows_views(bonds, m) if m.shape[1] == 1 else mask_views(bonds, m) for m in masks]
@@ -314,7 +316,8 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
                             jnp.arange(len(groups)))[0]
     bits = sums[3:].astype(jnp.uint32)
     return {"energy": sums[0], "broken": sums[1].astype(jnp.int32), "broken_coef": sums[2],
-            "soft": _soft_nodes(bonds, bits), "any": [_soft_nodes(bonds, bits, m) for m in mask_at]}
+            "soft": _soft_nodes(bonds, bits), "any": [_soft_nodes(bonds, bits, m) for m in mask_at],
+            "soft_weight": _soft_weight(bonds, bits)}
 
 
 def _materialised(x):
@@ -324,6 +327,18 @@ def _materialised(x):
     consumers' fusions (the energy into one fusion per offset for its reduction)."""
     kind = jnp.dtype(f"uint{8 * x.dtype.itemsize}")
     return jax.lax.bitcast_convert_type(jax.lax.optimization_barrier(jax.lax.bitcast_convert_type(x, kind)), x.dtype)
+
+
+def _soft_weight(bonds, bits):
+    """Per state node: the ``bond_weight`` of its bonds flagged in ``bits`` (``_soft_nodes``),
+    both ends: ``bonds.node_weight`` of the flagged bonds, the same sum in the same order."""
+    at = bonds.padded_views(bits)
+    out = jnp.zeros(bits.shape[1:], bonds.dtype)
+    for b, (d, w) in enumerate(zip(bonds.offsets, bonds.offset_weight)):
+        j, k = divmod(b, FRAME_WORD_BITS)
+        flag = lambda words: ((words[j] >> k) & 1).astype(bonds.dtype)
+        out = out + w * (flag(bits) + flag(at(*(-x for x in d))))
+    return bonds.rows(out)
 
 
 def _soft_nodes(bonds, bits, mask_at=None):
