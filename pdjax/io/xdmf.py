@@ -38,8 +38,8 @@ companion holds a grid-shaped copy of every snapshot field (``/snapshots/<field>
 gzip with shuffle): cells x components x itemsize per field and snapshot before
 compression, cells = the bounding box of the whole body (twice the stored nodes for a
 mirrored run).  ``pdjax sen --t-end 3e-4`` (the mirrored SEN at eps = 2.5 mm in float32,
-31 snapshots of 38,400 nodes shown as 76,800 cells) wrote a 22.7 MB companion beside an
-18.4 MB ``sen.h5`` (u and v: 10.9 and 11.2 MB against 8.0 and 8.0 MB in ``sen.h5``).  Files are referenced by names relative to the
+31 snapshots of 38,400 nodes shown as 76,800 cells) wrote a 22.7 MB companion beside a
+21.5 MB ``sen.h5`` (u and v: 10.9 and 11.2 MB against 9.5 and 9.5 MB, stored raw, in ``sen.h5``).  Files are referenced by names relative to the
 XDMF, so the three files can be moved together; the XDMF and companion are written in
 HDF5 1.10 formats, which ParaView's HDF5 reads.
 
