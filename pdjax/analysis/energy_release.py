@@ -109,6 +109,13 @@ def fit_opening(x1, delta, tip: float, r_lo: float, r_hi: float) -> dict:
     return {"A": math.sqrt(-slope), "x0": intercept / -slope, "n": n}
 
 
+def _state_of(bonds, u):
+    """``bonds.to_state(u)`` as one compiled program (op by op it took 3 ms a frame)."""
+    import equinox as eqx
+
+    return eqx.filter_jit(type(bonds).to_state)(bonds, u)
+
+
 def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=None) -> dict:
     """The series of the module docstring for the results file ``path`` (a SEN run with
     ``u`` and ``v`` snapshots); ``scene``: the run's scene if at hand (else rebuilt from the
@@ -149,7 +156,7 @@ def release_rates(path, boxes=BOX_SIDES, windows=COD_WINDOWS, log=None, scene=No
     moving = V > 1e-3 * waves["c_R"]
 
     def measure_frame(i, u, v):  # save i's box balance and opening fits into out
-        bal = box_balance(model, model.bonds.to_state(jnp.asarray(u, dtype)), model.bonds.to_state(jnp.asarray(v, dtype)),
+        bal = box_balance(model, _state_of(model.bonds, jnp.asarray(u, dtype)), _state_of(model.bonds, jnp.asarray(v, dtype)),
                           jnp.asarray(t[i], dtype), coords, jnp.asarray(tip[i], dtype), half, band=band)
         bal = {key: np.asarray(val, float) for key, val in bal.items()}
         out["energy_flux"][i] = bal["flux"] + bal["power"]

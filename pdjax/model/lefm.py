@@ -19,6 +19,7 @@ At small ``V`` the quotients are 0/0; below ``V = 1e-3 c_s`` their static limits
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -27,7 +28,13 @@ import numpy as np
 def wave_speeds(E: float, rho: float, nu: float = 0.25) -> dict:
     """Plane-strain ``{"c_R", "c_s", "c_l", "mu", "lambda"}`` (m/s, Pa) of an isotropic solid:
     ``c_s^2 = mu/rho``, ``c_l^2 = (lambda + 2 mu)/rho``, ``c_R`` the root of ``D`` in
-    ``(0, c_s)`` (bisection to round-off)."""
+    ``(0, c_s)`` (bisection to round-off; each set of constants bisected once per process:
+    the release rate asks for it twice per frame)."""
+    return dict(_wave_speeds(float(E), float(rho), float(nu)))
+
+
+@functools.lru_cache(maxsize=64)
+def _wave_speeds(E: float, rho: float, nu: float) -> tuple:
     mu = E / (2 * (1 + nu))
     lam = E * nu / ((1 + nu) * (1 - 2 * nu))
     cs, cl = math.sqrt(mu / rho), math.sqrt((lam + 2 * mu) / rho)
@@ -36,7 +43,7 @@ def wave_speeds(E: float, rho: float, nu: float = 0.25) -> dict:
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if rayleigh_function(mid, cs, cl) > 0 else (lo, mid)
-    return {"c_R": 0.5 * (lo + hi), "c_s": cs, "c_l": cl, "mu": mu, "lambda": lam}
+    return (("c_R", 0.5 * (lo + hi)), ("c_s", cs), ("c_l", cl), ("mu", mu), ("lambda", lam))
 
 
 def rayleigh_function(V, c_s: float, c_l: float):
