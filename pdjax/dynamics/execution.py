@@ -160,7 +160,7 @@ def _advance_series_counts(model, state, dt, counts):
 
 
 @eqx.filter_jit
-def _finitesteps(model, state, dt, n_steps: int):
+def _finite_steps(model, state, dt, n_steps: int):
     def body(s, _):
         s = step(model, s, dt)
         return s, jnp.all(jnp.isfinite(s.u)) & jnp.all(jnp.isfinite(s.v))
