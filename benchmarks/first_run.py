@@ -23,7 +23,7 @@ import sys
 import tempfile
 import time
 
-from .common import machine, write_result
+from .common import machine, package_commit, write_result
 
 
 def run(cache: str, extra: list, log: bool = False) -> dict:
@@ -80,7 +80,10 @@ def main(argv=None) -> int:
     compiles = compile_times(logged["stderr"])
     print("XLA compile time of the cold run, per program over 0.1 s: "
           + ", ".join(f"{k} {v:.2f} s" for k, v in sorted(compiles.items(), key=lambda kv: -kv[1])))
-    path = write_result(args.out, {"machine": machine(), "args": extra, "rows": rows, "compile_s": compiles})
+    import pdjax
+
+    path = write_result(args.out, {"machine": machine(), "pdjax": package_commit(pdjax), "args": extra, "rows": rows,
+                                   "compile_s": compiles})
     print(f"wrote {path}")
     return 0
 

@@ -58,7 +58,6 @@ def frame(model, state, dt, snapshot: bool = True, fields=SNAPSHOT_FIELDS) -> tu
     if sums is None:
         S = bonds.bond_strain(u)
         soft = softened_bonds(S, bonds, mat, alive)
-    if sums is None:
         soft_node = own(bonds.node_any(soft), 0)
         own_valid = own(bonds.valid)
         own_alive = None if alive is None else own(alive)

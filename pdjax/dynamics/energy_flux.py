@@ -117,7 +117,7 @@ def node_fields(model, u, v, t, alive=None, material=None, band: tuple | None = 
             live = at_alive(b, here if start else -d)
             part = share_at(b, here if start else -d)
             S = project(uq, up, e) * ir
-            force = jnp.where(live, bond_force_magnitude(S, sr, ir, w / V, material), 0.0) * part * V  # N/m on p
+            force = jnp.where(live, bond_force_magnitude(S, sr, ir, w, material), 0.0) * part  # N/m on p
             energy = jnp.where(live, w * material.g(sr * S), 0.0) * part
             softened = material.strain_measure(S) >= material.critical_strain(sr)
             carried = 0.5 * force * _along(vp, vq, e)

@@ -233,10 +233,17 @@ def mask_views(bonds, mask):
     """``on(b, d)``: offset ``b``'s slot of a bond mask (a ``PackedMask`` or boolean) at
     ``p + d``, False beyond the grid."""
     if isinstance(mask, PackedMask):
-        at = bonds.padded_views(mask.words)
-        return lambda b, d: ((at(*d)[b // 32] >> (b % 32)) & 1) == 1
+        return bit_views(bonds, mask.words)
     at = bonds.padded_views(mask)
     return lambda b, d: at(*d)[b]
+
+
+def bit_views(bonds, words, width: int = 32):
+    """``on(b, d)`` of a bond mask packed in ``words`` ``(W, *grid)`` (unsigned), bit
+    ``b % width`` of word ``b // width`` for offset ``b``: a ``PackedMask``'s 32, the
+    frame's ``FRAME_WORD_BITS``."""
+    at = bonds.padded_views(words)
+    return lambda b, d: ((at(*d)[b // width] >> (b % width)) & 1) == 1
 
 
 #: Softened-bond flags per word of a frame (``fused_frame``): a word is a float node array
@@ -315,9 +322,10 @@ def fused_frame(u, bonds, material, alive=None, masks=()) -> dict:
         sums = jax.lax.scan(lambda carry, i: (jax.lax.switch(i, branches, carry), None), start,
                             jnp.arange(len(groups)))[0]
     bits = sums[3:].astype(jnp.uint32)
+    soft_at = bit_views(bonds, bits, FRAME_WORD_BITS)
     return {"energy": sums[0], "broken": sums[1].astype(jnp.int32), "broken_coef": sums[2],
-            "soft": _soft_nodes(bonds, bits), "any": [_soft_nodes(bonds, bits, m) for m in mask_at],
-            "soft_weight": _soft_weight(bonds, bits)}
+            "soft": _soft_nodes(bonds, bits, soft_at), "any": [_soft_nodes(bonds, bits, soft_at, m) for m in mask_at],
+            "soft_weight": _soft_weight(bonds, bits, soft_at)}
 
 
 def _materialised(x):
@@ -329,33 +337,29 @@ def _materialised(x):
     return jax.lax.bitcast_convert_type(jax.lax.optimization_barrier(jax.lax.bitcast_convert_type(x, kind)), x.dtype)
 
 
-def _soft_weight(bonds, bits):
-    """Per state node: the ``bond_weight`` of its bonds flagged in ``bits`` (``_soft_nodes``),
-    both ends: ``bonds.node_weight`` of the flagged bonds, the same sum in the same order."""
-    at = bonds.padded_views(bits)
+def _soft_weight(bonds, bits, soft_at):
+    """Per state node: the ``bond_weight`` of its bonds flagged in the frame's words ``bits``
+    (``soft_at`` their ``bit_views``), both ends: ``bonds.node_weight`` of the flagged bonds, the same
+    sum in the same order."""
+    here = (0,) * bonds.dim
+    flag = lambda b, d: soft_at(b, d).astype(bonds.dtype)
     out = jnp.zeros(bits.shape[1:], bonds.dtype)
     for b, (d, w) in enumerate(zip(bonds.offsets, bonds.offset_weight)):
-        j, k = divmod(b, FRAME_WORD_BITS)
-        flag = lambda words: ((words[j] >> k) & 1).astype(bonds.dtype)
-        out = out + w * (flag(bits) + flag(at(*(-x for x in d))))
+        out = out + w * (flag(b, here) + flag(b, tuple(-x for x in d)))
     return bonds.rows(out)
 
 
-def _soft_nodes(bonds, bits, mask_at=None):
-    """Per state node: is a bond of it flagged in ``bits`` (``fused_frame``'s words, bit
-    ``b % FRAME_WORD_BITS`` of word ``b // FRAME_WORD_BITS`` for the bond ``p -> p + d_b`` at
-    ``p``), and, with ``mask_at`` (``mask_views`` of a bond mask), in the mask?  Its own
-    bonds, and the bonds ``p - d_b -> p``: bit ``b`` at ``p - d_b``."""
-    at = bonds.padded_views(bits)
+def _soft_nodes(bonds, bits, soft_at, mask_at=None):
+    """Per state node: is a bond of it flagged in the frame's words ``bits`` (``soft_at``
+    their ``bit_views``: the bond ``p -> p + d_b`` at ``p``), and, with ``mask_at``
+    (``mask_views`` of a bond mask), in the mask?  Its own bonds, and the bonds
+    ``p - d_b -> p``: bit ``b`` at ``p - d_b``."""
     here = (0,) * bonds.dim
-    flagged = lambda words, j, k: ((words[j] >> k) & 1) == 1
     out = (bits != 0).any(axis=0) if mask_at is None else jnp.zeros(bits.shape[1:], bool)
     for b, d in enumerate(bonds.offsets):
-        j, k = divmod(b, FRAME_WORD_BITS)
         back = tuple(-x for x in d)
-        flag_in = flagged(at(*back), j, k)
         if mask_at is None:
-            out = out | flag_in
+            out = out | soft_at(b, back)
         else:
-            out = out | (flagged(bits, j, k) & mask_at(b, here)) | (flag_in & mask_at(b, back))
+            out = out | (soft_at(b, here) & mask_at(b, here)) | (soft_at(b, back) & mask_at(b, back))
     return bonds.rows(out)

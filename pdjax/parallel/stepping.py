@@ -67,7 +67,7 @@ def first_frame(plan: ShardPlan, state: State, dt, fields=diagnostics.SNAPSHOT_F
 def _init(plan, model, state, material):
     def local(model, state, material):
         s = _local(state)
-        return _global(state_from(model, s.u, s.v, s.alive, material, s.u_lo))
+        return _global(state_from(model, s.u, s.v, s.alive, material, s.u_lo, not model.loading.prescribed))  # u = 0
     return _sharded(plan, local, model, state, plan.state_specs(state), material)
 
 
